@@ -28,6 +28,7 @@ _COMMON_DATA = dict(
     val_every=10,  # same for validation frames
     max_val_frames=200,
     max_train_pairs=None,  # cap (evenly spaced) for debugging
+    mirror=False,  # add the left-right mirror of every training pair (azimuth axis flipped)
     lidar_target="binary",  # binary: pixel > 0 -> 1.0; intensity: pixel / 255
 )
 
@@ -72,6 +73,7 @@ DENOISER_DEFAULTS: dict[str, Any] = dict(
     training=dict(
         _COMMON_TRAINING,
         one_step_fraction=0.5,  # share of each batch trained at t = T with x_T = 0 (Garcia et al.)
+        noisy_timesteps=None,  # null: the noisy share draws t ~ U{0..T-1}; a list: only these (the sampler's)
         latent_mse_weight=1.0,
         pixel_crop=[16, 32],  # latent crop [h, w] decoded for the pixel loss; null = full 32x64
     ),

@@ -35,6 +35,7 @@ class PairRef(NamedTuple):
     radar: str
     lidar: str
     index: int
+    mirror: bool = False  # left-right mirror: the polar BEV's azimuth axis flipped, radar and lidar together
 
 
 class PairSource:
@@ -60,8 +61,13 @@ class PairSource:
         return [r.name for r in self.refs]
 
     def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """(radar uint8 (256,64), lidar uint8 (256,512)) of pair ``i``."""
-        ref = self.refs[i]
+        """(radar uint8 (256,64), lidar uint8 (256,512)) of pair ``i`` (mirrored when its ref says so)."""
+        radar, lidar = self._load_unmirrored(self.refs[i])
+        if self.refs[i].mirror:
+            return np.ascontiguousarray(radar[:, ::-1]), np.ascontiguousarray(lidar[:, ::-1])
+        return radar, lidar
+
+    def _load_unmirrored(self, ref: PairRef) -> tuple[np.ndarray, np.ndarray]:
         if self.kind == "radarhd":
             from radarsfd_core.datasets.radarhd import load_png
 
@@ -144,9 +150,18 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
         raise ConfigError(f"data.source: expected 'radarhd' or 'npz', got {source!r}")
     train = train.subset(_evenly(len(train), data_cfg.get("max_train_pairs")))
     val = val.subset(_evenly(len(val), data_cfg.get("max_val_frames")))
+    if data_cfg.get("mirror"):
+        train = with_mirrors(train)
     if len(train) == 0 or len(val) == 0:
         raise DatasetError(f"data: empty split (train {len(train)}, validation {len(val)} pairs)")
     return train, val
+
+
+def with_mirrors(source: PairSource) -> PairSource:
+    """``source`` followed by the left-right mirror of every pair (azimuth is symmetric about 0 deg in
+    both RadarHD grids, so flipping the column axis is an exact mirror of the scene)."""
+    mirrored = [ref._replace(name=ref.name + "~mirror", mirror=True) for ref in source.refs]
+    return PairSource(source.refs + mirrored, source.kind)
 
 
 def lidar_to_target(lidar: np.ndarray, mode: str) -> np.ndarray:

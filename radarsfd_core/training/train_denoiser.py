@@ -79,6 +79,13 @@ class DenoiserObjective:
         self.zero_one_step = regressor or cfg["inference"]["init_noise"] == "zero"
         self.crop = tc["pixel_crop"]
         self.mse_weight = float(tc["latent_mse_weight"])
+        visited = tc.get("noisy_timesteps")
+        self.noisy_timesteps = None if visited is None else torch.tensor([int(v) for v in visited])
+        if self.noisy_timesteps is not None and (len(self.noisy_timesteps) == 0 or
+                                                 int(self.noisy_timesteps.min()) < 0 or
+                                                 int(self.noisy_timesteps.max()) >= ddpm.config.num_train_timesteps):
+            raise ConfigError(f"training.noisy_timesteps: expected timesteps in 0..{ddpm.config.num_train_timesteps - 1}, "
+                              f"got {visited!r}")
 
     def __call__(self, model: nn.Module, z0: torch.Tensor, rz: torch.Tensor | None, radar_bev: torch.Tensor | None,
                  lidar: torch.Tensor | None, gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
@@ -86,7 +93,10 @@ class DenoiserObjective:
         b, T, device = z0.shape[0], ddpm.config.num_train_timesteps, z0.device
         # 1. timesteps and noise: the one-step share sits at t = T-1 with x_T = 0 (or gaussian)
         n1 = int(round(self.one_step_fraction * b))
-        t = torch.randint(0, T, (b,), generator=gen).to(device)
+        if self.noisy_timesteps is None:
+            t = torch.randint(0, T, (b,), generator=gen).to(device)
+        else:  # only the timesteps the few-step sampler visits
+            t = self.noisy_timesteps[torch.randint(0, len(self.noisy_timesteps), (b,), generator=gen)].to(device)
         t[:n1] = T - 1
         noise = torch.randn(z0.shape, generator=gen).to(device)  # [B,4,32,64]
         if self.zero_one_step:

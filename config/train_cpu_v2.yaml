@@ -1,0 +1,25 @@
+# Second CPU model: continues radarsfd-cpu-s on every training frame plus its left-right mirror, with
+# the noisy half of each batch at the timesteps the trailing 1/2/4-step samplers and the K-sample
+# ensemble visit (999, 749, 499, 249) instead of t ~ U{0..999}.
+#   radarsfd train --config config/train_cpu_v2.yaml [--resume]     # -> runs/cpu_v2/best
+base: train_cpu_default.yaml
+run_dir: runs/cpu_v2
+data:
+  every: 1
+  mirror: true
+autoencoder:
+  path: models/radarsfd-cpu-s/vae      # the frozen AE of the shipped model (its latents)
+model:
+  unet:
+    init: pretrained
+    pretrained_path: models/radarsfd-cpu-s/unet
+training:
+  lr: 1.5e-4
+  warmup_steps: 100
+  noisy_timesteps: [999, 749, 499, 249]
+  autocast: none          # fp32: correct everywhere, and faster than emulated bf16 on CPUs without AMX
+  threads: 1
+  val_every_steps: 1000
+  checkpoint_every_steps: 250
+validation:
+  thresholds: [0.002, 0.005, 0.01, 0.02, 0.05, 0.1]
