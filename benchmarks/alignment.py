@@ -18,10 +18,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from radarsfd_core.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
-from radarsfd_core.metrics import score_polar_pair, summarize
-from radarsfd_core.models.autoencoder import load_autoencoder
-from radarsfd_core.models.conditioning import ALIGNMENTS, decode_latent, encode_latent, radar_latent
+from radarsfd_core.io.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
+from radarsfd_core.eval.metrics import score_polar_pair, summarize
+from radarsfd_core.model.models.autoencoder import load_autoencoder
+from radarsfd_core.model.models.conditioning import ALIGNMENTS, decode_latent, encode_latent, radar_latent
 
 
 def main() -> None:

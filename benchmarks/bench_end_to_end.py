@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from radarhd_net import HISTORY_FRAMES, RadarHDNet  # noqa: E402
 
 from radarsfd_core.frame_processing import FrameProcessor  # noqa: E402
-from radarsfd_core.radar_config import default_radar_config  # noqa: E402
+from radarsfd_core.radar.config import default_radar_config  # noqa: E402
 from radarsfd_core.sim.recording import simulate_frames  # noqa: E402
 from radarsfd_core.sim.scenes import generate_scene  # noqa: E402
 from radarsfd_core.sim.trajectory import make_trajectory  # noqa: E402

@@ -28,9 +28,9 @@ import torch
 
 
 def build_shipped_pipeline(alignment: str = "resize_latent", unet_preset: str = "cpu_small", ae_preset: str = "bev_cpu"):
-    from radarsfd_core.models import build_autoencoder, build_unet
-    from radarsfd_core.pipelines import PipelineConfig, RadarSFDPipeline
-    from radarsfd_core.schedulers import make_ddim
+    from radarsfd_core.model.models import build_autoencoder, build_unet
+    from radarsfd_core.model.pipelines import PipelineConfig, RadarSFDPipeline
+    from radarsfd_core.model.schedulers import make_ddim
 
     torch.manual_seed(0)
     vae = build_autoencoder(ae_preset)
@@ -52,7 +52,7 @@ def _time(fn, warmup: int, repeats: int) -> float:
 
 @torch.no_grad()
 def bench_config(pipe, radar: np.ndarray, steps: int, k: int, warmup: int, repeats: int) -> dict:
-    from radarsfd_core.models.conditioning import decode_latent, denoise, radar_latent
+    from radarsfd_core.model.models.conditioning import decode_latent, denoise, radar_latent
 
     fmt = torch.channels_last if pipe.channels_last else torch.contiguous_format
     cfg = pipe.config
@@ -98,7 +98,7 @@ def main() -> int:
     ap.add_argument("--json", default=None, help="write results here")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from radarsfd_core.pipelines import RadarSFDPipeline
+    from radarsfd_core.model.pipelines import RadarSFDPipeline
 
     radar = np.random.default_rng(0).integers(0, 256, (256, 64), dtype=np.uint8)
     rows = []

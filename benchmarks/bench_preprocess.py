@@ -17,11 +17,11 @@ from typing import Callable
 
 import numpy as np
 
-from radarsfd_core.adc import cube_from_dca1000, cube_to_dca1000
-from radarsfd_core.cfar import DEFAULT_LOOPS, cfar_bev
-from radarsfd_core.preprocess import polar_binning, radar_bev
-from radarsfd_core.radar_config import default_radar_config, load_radar_config
-from radarsfd_core.synthetic import point_target_cube
+from radarsfd_core.radar.adc import cube_from_dca1000, cube_to_dca1000
+from radarsfd_core.radar.cfar import DEFAULT_LOOPS, cfar_bev
+from radarsfd_core.radar.preprocess import polar_binning, radar_bev
+from radarsfd_core.radar.config import default_radar_config, load_radar_config
+from radarsfd_core.sim.point_targets import point_target_cube
 
 _DISTINCT_FRAMES = 8
 

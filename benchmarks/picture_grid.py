@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from radarsfd_core.datasets.radarhd import default_radarhd_root, load_png
-from radarsfd_core.metrics import polar_to_eval_points, score_polar_pair
+from radarsfd_core.io.datasets.radarhd import default_radarhd_root, load_png
+from radarsfd_core.eval.metrics import polar_to_eval_points, score_polar_pair
 
 
 def main() -> None:

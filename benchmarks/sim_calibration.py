@@ -1,6 +1,6 @@
 """Compare simulated radar BEVs with real RadarHD ``R_*.png`` images, statistically.
 
-Both go through the same RadarHD-identical preprocessing (:func:`radarsfd_core.preprocess.radar_bev`
+Both go through the same RadarHD-identical preprocessing (:func:`radarsfd_core.radar.preprocess.radar_bev`
 for the simulated cubes; the real PNGs were made by RadarHD's own script). Measured per
 frame, then summarised over frames:
 
@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from radarsfd_core.preprocess import radar_bev
-from radarsfd_core.radar_config import default_radar_config
+from radarsfd_core.radar.preprocess import radar_bev
+from radarsfd_core.radar.config import default_radar_config
 from radarsfd_core.sim.recording import simulate_frames
 from radarsfd_core.sim.scenes import FAMILY_SPLITS, generate_scene
 from radarsfd_core.sim.trajectory import make_trajectory

@@ -2,7 +2,7 @@
 
 Data path: ADC bytes -> complex cube -> polar radar BEV (RadarHD-identical) -> latent
 -> denoise -> lidar-like polar BEV -> points / occupancy. Submodules hold one job each;
-import them directly (``from radarsfd_core import geometry``), nothing here imports torch.
+import them directly (``from radarsfd_core.radar import geometry``), nothing here imports torch.
 """
 
 __version__ = "0.1.0"

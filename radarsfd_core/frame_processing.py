@@ -1,6 +1,6 @@
 """The one per-frame core: radar frame -> densified BEV -> points, confidence, occupancy.
 
-The ROS node (``radarsfd_ros.densify_node``), the bag replay (:mod:`radarsfd_core.replay`)
+The ROS node (``radarsfd_ros.densify_node``), the bag replay (:mod:`radarsfd_core.eval.replay`)
 and ``radarsfd evaluate`` all call :class:`FrameProcessor`; only the frame source differs.
 
 Stages of :meth:`FrameProcessor.process_adc` (each timed, milliseconds, in :class:`FrameTimings`)::
@@ -38,10 +38,10 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from radarsfd_core.adc import validate_cube
+from radarsfd_core.radar.adc import validate_cube
 from radarsfd_core.defaults import default_model_dir, package_share_candidates
 from radarsfd_core.errors import BevFormatError, CheckpointError, ConfigError
-from radarsfd_core.geometry import (
+from radarsfd_core.radar.geometry import (
     LIDAR_AZ_BINS,
     N_RANGE,
     RADAR_AZ_BINS,
@@ -50,11 +50,11 @@ from radarsfd_core.geometry import (
     occupancy_from_polar,
     polar_axes,
 )
-from radarsfd_core.preprocess import LIGHT_THRESHOLD, radar_bev
-from radarsfd_core.radar_config import RadarConfig, default_radar_config
+from radarsfd_core.radar.preprocess import LIGHT_THRESHOLD, radar_bev
+from radarsfd_core.radar.config import RadarConfig, default_radar_config
 
 if TYPE_CHECKING:  # torch is imported only when a model is loaded
-    from radarsfd_core.pipelines.radarsfd_pipeline import RadarSFDPipeline
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 
 __all__ = [
     "DTYPES",
@@ -81,7 +81,7 @@ MAX_TORCH_THREADS = 64
 OCCUPIED_MIN = 0.51
 #: the largest standard deviation of values in [0, 1]
 _MAX_SPREAD = 0.5
-#: file that marks a pipeline directory (radarsfd_core.pipelines.PIPELINE_CONFIG_NAME, without importing torch)
+#: file that marks a pipeline directory (radarsfd_core.model.pipelines.PIPELINE_CONFIG_NAME, without importing torch)
 _PIPELINE_CONFIG = "pipeline_config.json"
 
 
@@ -264,7 +264,7 @@ class FrameProcessor:
             raise ConfigError(f"dtype: expected one of {list(DTYPES)}, got {dtype!r}")
         import torch
 
-        from radarsfd_core.pipelines.radarsfd_pipeline import RadarSFDPipeline
+        from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 
         try:
             dev = torch.device(device)

@@ -8,7 +8,7 @@ Modules:
 - :mod:`radarsfd_ros.conversions` numpy <-> message conversions (axis orders stated there).
 - :mod:`radarsfd_ros.bag_replay` the ``bag_replay`` executable: a recorded bag through the
   node's own per-frame code (:class:`radarsfd_core.frame_processing.FrameProcessor`), scored
-  against the paired lidar (:mod:`radarsfd_core.replay`).
+  against the paired lidar (:mod:`radarsfd_core.eval.replay`).
 - :mod:`radarsfd_ros.bag_player` the ``bag_player`` executable: publishes a bag's radar topic
   and ``/clock`` so the live node can be watched without ``ros2 bag``.
 - :mod:`radarsfd_ros.demo` ``python -m radarsfd_ros.demo --out DIR``: simulate, replay, score.

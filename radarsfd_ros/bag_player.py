@@ -54,7 +54,7 @@ class BagPlayer(Node):
         super().__init__("bag_player")
         from rosbags.highlevel import AnyReader
 
-        from radarsfd_core.bags import bag_typestore
+        from radarsfd_core.io.bags import bag_typestore
 
         if not rate > 0:
             raise BagError(f"rate: expected > 0, got {rate}")

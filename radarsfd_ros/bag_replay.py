@@ -1,6 +1,6 @@
 """``bag_replay BAG --out DIR``: a recorded bag through densify_node's own per-frame code, scored.
 
-A thin command line over :func:`radarsfd_core.replay.replay_bag` (outputs described there)::
+A thin command line over :func:`radarsfd_core.eval.replay.replay_bag` (outputs described there)::
 
     ros2 run radarsfd_ros bag_replay /data/corridor_bag --out /tmp/replay --write-bag /tmp/replay_out
     bag_replay run.bag --out out/ --radar-topic /radar/adc --lidar-topic /os_cloud_node/points --stop 200
@@ -48,9 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Replay, write the outputs, print the metrics table and latency."""
-    from radarsfd_core.evaluate import format_table
+    from radarsfd_core.eval.evaluate import format_table
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.replay import replay_bag
+    from radarsfd_core.eval.replay import replay_bag
 
     processor = FrameProcessor(args.model, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device, dtype=args.dtype,
                                torch_threads=args.torch_threads, point_threshold=args.threshold)

@@ -7,7 +7,7 @@ and the axis order of every array is stated:
 - ADC cube: complex64 ``(chirp, rx, sample)``, chirps TDM loop-major. Carried by a
   ``sensor_msgs/Image`` with encoding ``16SC2``: ``height = num_chirps * num_rx`` (row =
   ``chirp * num_rx + rx``), ``width = samples_per_chirp``, channel 0 = I, 1 = Q, int16
-  little-endian, ``step = width * 4``, ``is_bigendian = 0`` (:mod:`radarsfd_core.adc`).
+  little-endian, ``step = width * 4``, ``is_bigendian = 0`` (:mod:`radarsfd_core.radar.adc`).
 - Polar BEV images: ``(range, azimuth)`` = Image ``(height, width)``; rows = range
   ``linspace(0, 10.8, 256)`` m, columns = azimuth ``linspace(-90, 90, W)`` deg, column 0 = right.
   ``mono8`` is 0..255, ``32FC1`` is 0..1.
@@ -31,10 +31,10 @@ from nav_msgs.msg import OccupancyGrid
 from sensor_msgs.msg import Image, PointCloud2, PointField
 from std_msgs.msg import Header
 
-from radarsfd_core.adc import cube_from_carrier, cube_to_carrier
+from radarsfd_core.radar.adc import cube_from_carrier, cube_to_carrier
 from radarsfd_core.errors import BevFormatError
-from radarsfd_core.geometry import N_RANGE, RADAR_AZ_BINS, OccupancyGridArray
-from radarsfd_core.radar_config import RadarConfig
+from radarsfd_core.radar.geometry import N_RANGE, RADAR_AZ_BINS, OccupancyGridArray
+from radarsfd_core.radar.config import RadarConfig
 
 __all__ = [
     "BEV_ENCODINGS",

@@ -3,7 +3,7 @@
 1. simulate a short indoor scene as a ROS 2 bag (radar ADC frames + lidar truth), as
    ``radarsfd simulate`` does;
 2. replay it through densify_node's per-frame code with the shipped model
-   (:func:`radarsfd_core.replay.replay_bag`, the same as ``bag_replay``);
+   (:func:`radarsfd_core.eval.replay.replay_bag`, the same as ``bag_replay``);
 3. print the metrics table (RadarSFD vs CFAR vs the radar input) and the latency, and leave
    the pictures, the metrics and a bag of the node's output topics in ``DIR``::
 
@@ -56,9 +56,9 @@ def _model_dir(model: Path | None) -> Path:
 
 def run_demo(args: argparse.Namespace) -> int:
     """The demo (module docstring); returns the exit status."""
-    from radarsfd_core.evaluate import format_table
+    from radarsfd_core.eval.evaluate import format_table
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.replay import replay_bag
+    from radarsfd_core.eval.replay import replay_bag
     from radarsfd_core.sim.recording import write_simulated_bag
 
     model_dir = _model_dir(args.model)  # before minutes of simulation

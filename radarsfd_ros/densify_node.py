@@ -4,7 +4,7 @@ Topics (relative names, so ``--ros-args -r radar/adc:=/my_radar/adc`` remaps the
 
 =====================  ================================  ===========================================
 ``radar/adc``   (in)   sensor_msgs/Image 16SC2           one ADC frame, the carrier of
-                                                         :mod:`radarsfd_core.adc`; SensorDataQoS
+                                                         :mod:`radarsfd_core.radar.adc`; SensorDataQoS
 ``radar/heatmap`` (in) sensor_msgs/Image mono8 / 32FC1   a 256 x 64 polar radar BEV (RadarHD R_*.png);
                                                          SensorDataQoS
 ``radarsfd/points``    sensor_msgs/PointCloud2           x y z intensity float32, intensity = ensemble
@@ -54,8 +54,8 @@ from std_msgs.msg import Header
 
 from radarsfd_core.errors import RadarSFDError
 from radarsfd_core.frame_processing import MAX_SAMPLES, MAX_STEPS, MAX_TORCH_THREADS, FrameProcessor, FrameResult
-from radarsfd_core.geometry import RANGE_MAX_M
-from radarsfd_core.radar_config import default_radar_config, load_radar_config
+from radarsfd_core.radar.geometry import RANGE_MAX_M
+from radarsfd_core.radar.config import default_radar_config, load_radar_config
 from radarsfd_ros.conversions import (
     bev_from_image,
     cube_from_image,

@@ -9,7 +9,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest
 
-from radarsfd_core.datasets.radarhd import default_radarhd_root
+from radarsfd_core.io.datasets.radarhd import default_radarhd_root
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from radarsfd_core.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
-from radarsfd_core.pipelines import PIPELINE_CONFIG_NAME, RadarSFDPipeline
+from radarsfd_core.io.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
+from radarsfd_core.model.pipelines import PIPELINE_CONFIG_NAME, RadarSFDPipeline
 from radarsfd_core.training.validation import score_thresholds
 
 DEFAULT_THRESHOLDS = "0.01,0.02,0.03,0.05,0.075,0.1,0.15,0.2,0.3"

@@ -6,10 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from radarsfd_core.datasets.radarhd import default_radarhd_root
+from radarsfd_core.io.datasets.radarhd import default_radarhd_root
 from radarsfd_core.defaults import default_model_dir
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.evaluate import (
+from radarsfd_core.eval.evaluate import (
     Predictor,
     evaluate_radarhd,
     format_table,
@@ -48,7 +48,7 @@ def build_methods(args: argparse.Namespace) -> dict[str, Predictor]:
     if "radar_input" in names:
         methods["radar_input"] = lambda pair, radar: radar
     if "cfar" in names:
-        from radarsfd_core.cfar import cfar_from_bev
+        from radarsfd_core.radar.cfar import cfar_from_bev
 
         methods["cfar"] = lambda pair, radar: cfar_from_bev(radar)
     if "radarsfd" in names:
@@ -58,7 +58,7 @@ def build_methods(args: argparse.Namespace) -> dict[str, Predictor]:
                 print("note: no shipped model found and no --model given; skipping method radarsfd", file=sys.stderr)
                 return methods
             raise ConfigError("--model: no model directory given and no shipped model is installed")
-        from radarsfd_core.predict import polar_predictor
+        from radarsfd_core.model.predict import polar_predictor
 
         predict = polar_predictor(model_dir, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device)
         methods["radarsfd"] = lambda pair, radar: predict(radar)

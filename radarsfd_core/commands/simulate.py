@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from radarsfd_core.radar_config import load_radar_config
+    from radarsfd_core.radar.config import load_radar_config
     from radarsfd_core.sim.recording import write_simulated_bag
 
     if args.frames < 1:

@@ -8,7 +8,7 @@ Points are ``(x, y, z)`` float32 in the lidar frame (x forward, y left, z up; th
 the z = 0 plane), intensity = material reflectivity x cos(incidence) x 100.
 
 :func:`scan_to_polar_image` rasterises a scan with the evaluation's own
-:func:`radarsfd_core.geometry.points_to_polar_image` (RadarHD binning).
+:func:`radarsfd_core.radar.geometry.points_to_polar_image` (RadarHD binning).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from radarsfd_core.errors import SimulationError
-from radarsfd_core.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, points_to_polar_image
+from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, points_to_polar_image
 from radarsfd_core.sim.raycast import cast_rays
 from radarsfd_core.sim.scenes import MATERIALS, Scene
 

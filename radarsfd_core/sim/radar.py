@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numpy as np
 
 from radarsfd_core.errors import SimulationError
-from radarsfd_core.radar_config import SPEED_OF_LIGHT_M_S, RadarConfig
+from radarsfd_core.radar.config import SPEED_OF_LIGHT_M_S, RadarConfig
 from radarsfd_core.sim.raycast import cast_rays, segment_normals
 from radarsfd_core.sim.scenes import MATERIALS, Scene
 

@@ -14,13 +14,13 @@ from typing import Any
 import yaml
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.schedulers import DEFAULT_SCHEDULE
+from radarsfd_core.model.schedulers import DEFAULT_SCHEDULE
 
 __all__ = ["AE_DEFAULTS", "DENOISER_DEFAULTS", "deep_merge", "load_config", "load_yaml_with_base"]
 
 _COMMON_DATA = dict(
     source="radarhd",  # radarhd | npz
-    root=None,  # RadarHD root (default: radarsfd_core.datasets.radarhd.default_radarhd_root())
+    root=None,  # RadarHD root (default: radarsfd_core.io.datasets.radarhd.default_radarhd_root())
     npz_dir=None,  # folder of *.npz with arrays radar (N,256,64) uint8 and lidar (N,256,512) uint8
     val_fraction=0.15,
     split_seed=0,

@@ -3,7 +3,7 @@
 A *pair source* is an indexable list of (radar uint8 (256,64), lidar uint8 (256,512)) pairs with a
 stable ``key`` (names every pair; the latent cache hashes it). Two sources:
 
-- RadarHD ``dataset_5`` train split via :mod:`radarsfd_core.datasets.radarhd`; validation is whole
+- RadarHD ``dataset_5`` train split via :mod:`radarsfd_core.io.datasets.radarhd`; validation is whole
   held-out *training* trajectories (``train_val_trajectories``), never the test split;
 - a folder of ``*.npz`` files (simulator or bag-derived pairs) each holding ``radar`` (N,256,64) and
   ``lidar`` (N,256,512) uint8 arrays (or single 2-D images); validation holds out whole files.
@@ -69,7 +69,7 @@ class PairSource:
 
     def _load_unmirrored(self, ref: PairRef) -> tuple[np.ndarray, np.ndarray]:
         if self.kind == "radarhd":
-            from radarsfd_core.datasets.radarhd import load_png
+            from radarsfd_core.io.datasets.radarhd import load_png
 
             return load_png(ref.radar, RADAR_SHAPE), load_png(ref.lidar, LIDAR_SHAPE)
         data = self._npz_cache.get(ref.radar)
@@ -124,7 +124,7 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
     source = data_cfg["source"]
     every, val_every = int(data_cfg["every"]), int(data_cfg["val_every"])
     if source == "radarhd":
-        from radarsfd_core.datasets import radarhd
+        from radarsfd_core.io.datasets import radarhd
 
         root = Path(data_cfg["root"]) if data_cfg.get("root") else radarhd.default_radarhd_root()
         train_t, val_t = radarhd.train_val_trajectories(root, data_cfg["val_fraction"], data_cfg["split_seed"])

@@ -24,8 +24,8 @@ import torch
 from tqdm import tqdm
 
 from radarsfd_core.errors import DatasetError
-from radarsfd_core.models.autoencoder import autoencoder_fingerprint
-from radarsfd_core.models.conditioning import encode_latent, radar_latent
+from radarsfd_core.model.models.autoencoder import autoencoder_fingerprint
+from radarsfd_core.model.models.conditioning import encode_latent, radar_latent
 from radarsfd_core.training.data import PairSource, lidar_to_target
 
 __all__ = ["CacheInterrupted", "LatentCache", "build_latent_cache", "cache_dir_for"]

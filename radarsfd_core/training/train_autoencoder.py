@@ -25,8 +25,8 @@ from torch.utils.data import DataLoader, DistributedSampler
 from tqdm import tqdm
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.losses import PixelLoss, PixelLossConfig
-from radarsfd_core.models.autoencoder import build_autoencoder, decode_bev, encode_bev
+from radarsfd_core.model.losses import PixelLoss, PixelLossConfig
+from radarsfd_core.model.models.autoencoder import build_autoencoder, decode_bev, encode_bev
 from radarsfd_core.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from radarsfd_core.training.config import AE_DEFAULTS
 from radarsfd_core.training.data import BevDataset, lidar_to_target, make_sources

@@ -33,13 +33,13 @@ from torch.utils.data import DataLoader, DistributedSampler
 from tqdm import tqdm
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.losses import PixelLoss, PixelLossConfig
-from radarsfd_core.models.autoencoder import build_autoencoder, freeze_module, load_autoencoder
-from radarsfd_core.models.cond_encoder import RadarTokenEncoder
-from radarsfd_core.models.conditioning import decode_latent, denoise, encode_latent, radar_latent
-from radarsfd_core.models.unet import build_unet
-from radarsfd_core.pipelines.radarsfd_pipeline import PipelineConfig, RadarSFDPipeline
-from radarsfd_core.schedulers import make_ddim, make_ddpm, predicted_x0, training_target
+from radarsfd_core.model.losses import PixelLoss, PixelLossConfig
+from radarsfd_core.model.models.autoencoder import build_autoencoder, freeze_module, load_autoencoder
+from radarsfd_core.model.models.cond_encoder import RadarTokenEncoder
+from radarsfd_core.model.models.conditioning import decode_latent, denoise, encode_latent, radar_latent
+from radarsfd_core.model.models.unet import build_unet
+from radarsfd_core.model.pipelines.radarsfd_pipeline import PipelineConfig, RadarSFDPipeline
+from radarsfd_core.model.schedulers import make_ddim, make_ddpm, predicted_x0, training_target
 from radarsfd_core.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from radarsfd_core.training.config import DENOISER_DEFAULTS
 from radarsfd_core.training.data import BevDataset, LatentPairDataset, make_sources

@@ -1,7 +1,7 @@
 """Validation on held-out training trajectories: RadarHD-protocol CD / MHD with a threshold sweep.
 
 A predicted BEV (float 0..1) becomes the uint8 image ``255 * (bev > threshold)`` and is scored
-against the raw lidar PNG with :func:`radarsfd_core.metrics.score_polar_pair`; the threshold with
+against the raw lidar PNG with :func:`radarsfd_core.eval.metrics.score_polar_pair`; the threshold with
 the lowest mean Chamfer distance is the one stored as the pipeline's ``point_threshold``.
 """
 
@@ -20,7 +20,7 @@ ValResult = dict[str, Any]
 
 def score_thresholds(preds: Sequence[np.ndarray], gts: Sequence[np.ndarray], thresholds: Sequence[float]) -> ValResult:
     """Per-threshold summaries; ``best`` = the threshold with the lowest CD mean and its figures."""
-    from radarsfd_core.metrics import score_polar_pair, summarize
+    from radarsfd_core.eval.metrics import score_polar_pair, summarize
 
     per: dict[float, dict[str, float]] = {}
     for thr in thresholds:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from radarsfd_core.adc import (
+from radarsfd_core.radar.adc import (
     CarrierFields,
     cube_from_carrier,
     cube_from_dca1000,
@@ -20,7 +20,7 @@ from radarsfd_core.adc import (
     validate_cube,
 )
 from radarsfd_core.errors import AdcFormatError
-from radarsfd_core.radar_config import RadarConfig, default_radar_config, radar_config_from_mmwave_json
+from radarsfd_core.radar.config import RadarConfig, default_radar_config, radar_config_from_mmwave_json
 
 REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().parents[3] / "shared" / "real_adc"))
 CAPTURE = REAL_ADC / "iwr6843_dca1000"

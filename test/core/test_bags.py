@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from radarsfd_core import cli
-from radarsfd_core.bags import (
+from radarsfd_core.io.bags import (
     COLORADAR_CUBE_MSG,
     COLORADAR_CUBE_TYPE,
     XWR_RADAR_FRAME_FULL_MSG,
@@ -18,7 +18,7 @@ from radarsfd_core.bags import (
     pointcloud2_message,
 )
 from radarsfd_core.errors import BagError
-from radarsfd_core.radar_config import default_radar_config
+from radarsfd_core.radar.config import default_radar_config
 
 CFG = default_radar_config()
 STAMP0 = 1_700_000_000_000_000_000

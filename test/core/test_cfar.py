@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from radarsfd_core.cfar import (
+from radarsfd_core.radar.cfar import (
     RADARHD_BEV_DB_SPAN,
     ca_cfar_2d,
     cfar_bev,
@@ -17,10 +17,10 @@ from radarsfd_core.cfar import (
     integrated_magnitude,
 )
 from radarsfd_core.errors import BevFormatError, ConfigError
-from radarsfd_core.geometry import polar_axes
-from radarsfd_core.preprocess import heatmap_axes, radar_bev, range_azimuth_magnitude
-from radarsfd_core.radar_config import RadarConfig, default_radar_config
-from radarsfd_core.synthetic import point_target_cube
+from radarsfd_core.radar.geometry import polar_axes
+from radarsfd_core.radar.preprocess import heatmap_axes, radar_bev, range_azimuth_magnitude
+from radarsfd_core.radar.config import RadarConfig, default_radar_config
+from radarsfd_core.sim.point_targets import point_target_cube
 
 RADARHD = Path(os.environ.get("RADARSFD_RADARHD", Path(__file__).resolve().parents[3] / "shared" / "radarhd"))
 RADAR_PNGS = RADARHD / "dataset_5" / "test" / "radar"

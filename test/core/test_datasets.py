@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radarsfd_core.datasets.radarhd import list_pairs, load_png, train_val_trajectories
+from radarsfd_core.io.datasets.radarhd import list_pairs, load_png, train_val_trajectories
 from radarsfd_core.errors import DatasetError
 
 

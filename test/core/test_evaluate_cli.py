@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from radarsfd_core.cli import main
-from radarsfd_core.datasets.radarhd import load_png
+from radarsfd_core.io.datasets.radarhd import load_png
 
 
 def test_evaluate_writes_schema_and_predictions(radarhd_root, tmp_path):

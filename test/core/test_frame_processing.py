@@ -12,11 +12,11 @@ from radarsfd_core.frame_processing import (
     confidence_from_ensemble,
     occupancy_probability,
 )
-from radarsfd_core.geometry import polar_axes
-from radarsfd_core.pipelines.testing import make_tiny_pipeline
-from radarsfd_core.preprocess import radar_bev
-from radarsfd_core.radar_config import default_radar_config
-from radarsfd_core.synthetic import point_target_cube
+from radarsfd_core.radar.geometry import polar_axes
+from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
+from radarsfd_core.radar.preprocess import radar_bev
+from radarsfd_core.radar.config import default_radar_config
+from radarsfd_core.sim.point_targets import point_target_cube
 
 THRESHOLD = 0.1
 

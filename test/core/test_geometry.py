@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from radarsfd_core import geometry as g
+from radarsfd_core.radar import geometry as g
 from radarsfd_core.errors import BevFormatError
 
 

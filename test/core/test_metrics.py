@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from radarsfd_core.datasets.radarhd import list_pairs, load_png, radarhd_prediction_path
-from radarsfd_core.metrics import FrameScore, chamfer_mhd, score_polar_pair, summarize
+from radarsfd_core.io.datasets.radarhd import list_pairs, load_png, radarhd_prediction_path
+from radarsfd_core.eval.metrics import FrameScore, chamfer_mhd, score_polar_pair, summarize
 
 
 def test_chamfer_and_mhd_by_hand():

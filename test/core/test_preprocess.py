@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from radarsfd_core.errors import AdcFormatError, ConfigError, SimulationError
-from radarsfd_core.geometry import polar_axes
-from radarsfd_core.preprocess import (
+from radarsfd_core.radar.geometry import polar_axes
+from radarsfd_core.radar.preprocess import (
     heatmap_axes,
     light_threshold,
     polar_binning,
@@ -20,8 +20,8 @@ from radarsfd_core.preprocess import (
     range_azimuth_magnitude,
     select_virtual_array,
 )
-from radarsfd_core.radar_config import RadarConfig, default_radar_config
-from radarsfd_core.synthetic import point_target_cube
+from radarsfd_core.radar.config import RadarConfig, default_radar_config
+from radarsfd_core.sim.point_targets import point_target_cube
 
 RADARHD = Path(os.environ.get("RADARSFD_RADARHD", Path(__file__).resolve().parents[3] / "shared" / "radarhd"))
 RADAR_PNGS = RADARHD / "dataset_5" / "train" / "radar"
@@ -206,8 +206,8 @@ REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().par
 
 @pytest.mark.skipif(not (REAL_ADC / "iwr6843_dca1000" / "adc_data.bin").is_file(), reason=f"no capture at {REAL_ADC}")
 def test_real_iwr6843_frame_to_bev() -> None:
-    from radarsfd_core.adc import cube_from_dca1000
-    from radarsfd_core.radar_config import radar_config_from_mmwave_json
+    from radarsfd_core.radar.adc import cube_from_dca1000
+    from radarsfd_core.radar.config import radar_config_from_mmwave_json
 
     capture = REAL_ADC / "iwr6843_dca1000"
     config = radar_config_from_mmwave_json(capture / "mmwaveDevice.mmwave.json")

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.radar_config import (
+from radarsfd_core.radar.config import (
     RadarConfig,
     default_radar_config,
     load_radar_config,

@@ -5,15 +5,15 @@ Validation frames are whole held-out *training* trajectories (never the test spl
 
 import pytest
 
-from radarsfd_core.datasets.radarhd import list_pairs, load_png, train_val_trajectories
+from radarsfd_core.io.datasets.radarhd import list_pairs, load_png, train_val_trajectories
 from radarsfd_core.defaults import default_model_dir
-from radarsfd_core.metrics import score_polar_pair, summarize
+from radarsfd_core.eval.metrics import score_polar_pair, summarize
 
 pytestmark = pytest.mark.skipif(default_model_dir() is None, reason="no shipped model installed")
 
 
 def test_shipped_model_beats_the_radar_input_on_validation_frames(radarhd_root):
-    from radarsfd_core.predict import polar_predictor
+    from radarsfd_core.model.predict import polar_predictor
 
     _, val = train_val_trajectories(radarhd_root)
     pairs = list_pairs(radarhd_root, "train", trajs=val, every=100)

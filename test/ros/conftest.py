@@ -30,7 +30,7 @@ def rclpy_context():
 @pytest.fixture(scope="session")
 def tiny_model_dir(tmp_path_factory) -> Path:
     """The model helper's seeded tiny random pipeline, saved like a shipped model."""
-    from radarsfd_core.pipelines.testing import make_tiny_pipeline
+    from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 
     path = tmp_path_factory.mktemp("models") / "tiny-seed0"
     make_tiny_pipeline(0).save_pretrained(path)
@@ -50,6 +50,6 @@ def sim_bag(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def sim_frames(sim_bag):
     """The simulated bag's frames as (cube, lidar truth) pairs, read back once."""
-    from radarsfd_core.bags import iter_radar_lidar_pairs
+    from radarsfd_core.io.bags import iter_radar_lidar_pairs
 
     return list(iter_radar_lidar_pairs(sim_bag))

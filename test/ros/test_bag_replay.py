@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from radarsfd_core.bags import iter_radar_lidar_pairs
+from radarsfd_core.io.bags import iter_radar_lidar_pairs
 from radarsfd_core.errors import BagError
 from radarsfd_core.frame_processing import FrameProcessor
-from radarsfd_core.replay import OUTPUT_TOPICS, crop_lidar_radarhd, lidar_polar_image
+from radarsfd_core.eval.replay import OUTPUT_TOPICS, crop_lidar_radarhd, lidar_polar_image
 from radarsfd_ros import bag_replay, demo
 
 THRESHOLD = 0.1
@@ -86,7 +86,7 @@ def test_bag_replay_frame_range_and_errors(sim_bag, tiny_model_dir, tmp_path, ca
     assert bag_replay.main([str(sim_bag), "--out", str(out), "--model", str(tiny_model_dir), "--radar-topic", "/nope"]) == 2
     assert "/nope" in capsys.readouterr().err
     with pytest.raises(BagError, match="exists already"):
-        from radarsfd_core.replay import replay_bag
+        from radarsfd_core.eval.replay import replay_bag
 
         replay_bag(sim_bag, out, FrameProcessor(tiny_model_dir), write_bag=sim_bag, progress=False)
 

@@ -10,9 +10,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from radarsfd_core.geometry import OccupancyGridArray
-from radarsfd_core.radar_config import default_radar_config
-from radarsfd_core.synthetic import point_target_cube
+from radarsfd_core.radar.geometry import OccupancyGridArray
+from radarsfd_core.radar.config import default_radar_config
+from radarsfd_core.sim.point_targets import point_target_cube
 from radarsfd_ros.conversions import (
     bev_from_image,
     cube_from_image,

@@ -24,9 +24,9 @@ from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Header
 
 from radarsfd_core.frame_processing import FrameProcessor
-from radarsfd_core.preprocess import radar_bev
-from radarsfd_core.radar_config import default_radar_config
-from radarsfd_core.synthetic import point_target_cube
+from radarsfd_core.radar.preprocess import radar_bev
+from radarsfd_core.radar.config import default_radar_config
+from radarsfd_core.sim.point_targets import point_target_cube
 from radarsfd_ros.conversions import image_from_bev, image_from_cube
 from radarsfd_ros.densify_node import BEV_QOS, DIAGNOSTICS_QOS, OCCUPANCY_QOS, POINTS_QOS
 from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, diagnostics_values, node_argv, params, read_cloud, stamp_key

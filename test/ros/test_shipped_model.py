@@ -8,8 +8,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image, PointCloud2
 
 from radarsfd_core.defaults import default_model_dir
-from radarsfd_core.metrics import chamfer_mhd
-from radarsfd_core.replay import crop_lidar_radarhd
+from radarsfd_core.eval.metrics import chamfer_mhd
+from radarsfd_core.eval.replay import crop_lidar_radarhd
 from radarsfd_ros.conversions import image_from_cube
 from radarsfd_ros.densify_node import POINTS_QOS
 from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, node_argv, params, read_cloud, stamp_key

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from radarsfd_core.models import build_autoencoder
-from radarsfd_core.models.conditioning import encode_latent, radar_latent
+from radarsfd_core.model.models import build_autoencoder
+from radarsfd_core.model.models.conditioning import encode_latent, radar_latent
 from radarsfd_core.training.data import make_sources
 from radarsfd_core.training.latent_cache import CacheInterrupted, build_latent_cache
 

@@ -7,7 +7,7 @@ import torch
 from safetensors.torch import save_file
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.losses import LPIPS, PixelLoss, PixelLossConfig, dice_loss, ssim
+from radarsfd_core.model.losses import LPIPS, PixelLoss, PixelLossConfig, dice_loss, ssim
 
 
 def test_ssim_identity_and_degradation():

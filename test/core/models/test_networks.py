@@ -6,10 +6,10 @@ import pytest
 import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.models import build_autoencoder, build_unet, load_autoencoder, widen_conv_in
-from radarsfd_core.models.autoencoder import autoencoder_fingerprint
-from radarsfd_core.models.conditioning import decode_latent, encode_latent, radar_latent
-from radarsfd_core.models.unet import UNET_PRESETS, unet_uses_cross_attention
+from radarsfd_core.model.models import build_autoencoder, build_unet, load_autoencoder, widen_conv_in
+from radarsfd_core.model.models.autoencoder import autoencoder_fingerprint
+from radarsfd_core.model.models.conditioning import decode_latent, encode_latent, radar_latent
+from radarsfd_core.model.models.unet import UNET_PRESETS, unet_uses_cross_attention
 
 
 def test_widen_conv_in_preserves_response_on_duplicated_inputs():

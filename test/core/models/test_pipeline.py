@@ -10,8 +10,8 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from radarsfd_core.errors import BevFormatError, CheckpointError, ConfigError
-from radarsfd_core.pipelines import RadarSFDOutput, RadarSFDPipeline
-from radarsfd_core.pipelines.testing import make_tiny_pipeline
+from radarsfd_core.model.pipelines import RadarSFDOutput, RadarSFDPipeline
+from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 
 
 @pytest.fixture(scope="module")

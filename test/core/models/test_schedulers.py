@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.schedulers import make_ddim, make_ddpm, predicted_x0, snr, training_target
+from radarsfd_core.model.schedulers import make_ddim, make_ddpm, predicted_x0, snr, training_target
 
 
 def test_terminal_snr_is_zero_and_first_is_large():

@@ -14,8 +14,8 @@ import torch
 
 from radarsfd_core.cli import main as cli_main
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.losses import PixelLoss, PixelLossConfig
-from radarsfd_core.pipelines import RadarSFDPipeline
+from radarsfd_core.model.losses import PixelLoss, PixelLossConfig
+from radarsfd_core.model.pipelines import RadarSFDPipeline
 from radarsfd_core.training.checkpoint import flatten_optimizer, unflatten_optimizer
 from radarsfd_core.training.config import DENOISER_DEFAULTS, load_config
 from radarsfd_core.training.loop import StopFlag
@@ -68,7 +68,7 @@ def test_a_few_steps_lower_the_loss_on_a_fixed_batch(mode, conditioning):
     lidar = (torch.rand(4, 1, 256, 512, generator=g) > 0.98).float()
     radar = torch.rand(4, 1, 256, 64, generator=g)
     with torch.no_grad():
-        from radarsfd_core.models.conditioning import encode_latent, radar_latent
+        from radarsfd_core.model.models.conditioning import encode_latent, radar_latent
 
         z0 = encode_latent(comps["vae"], lidar)
         rz = radar_latent(comps["vae"], radar, cfg["model"]["alignment"]) if conditioning == "concat" else None
@@ -155,7 +155,7 @@ def test_cli_train_autoencoder_debug_then_resume(tmp_path, radarhd_root):
     assert (run / "best" / "config.json").is_file() and (run / "best" / "val_scores.json").is_file()
     assert cli_main(args + ["--resume", "--max-steps", "6"]) == 0
     assert (run / "checkpoints" / "latest").read_text().strip() == "step_0000006"
-    from radarsfd_core.models import load_autoencoder
+    from radarsfd_core.model.models import load_autoencoder
 
     assert load_autoencoder(run / "best").config.scaling_factor == 1.0
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from radarsfd_core.geometry import RANGE_MAX_M
+from radarsfd_core.radar.geometry import RANGE_MAX_M
 from radarsfd_core.sim.lidar import LidarParams, lidar_angles, scan_to_polar_image, simulate_scan
 from radarsfd_core.sim.scenes import room_scene
 

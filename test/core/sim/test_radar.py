@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from radarsfd_core.adc import cube_to_dca1000
-from radarsfd_core.geometry import polar_axes
-from radarsfd_core.preprocess import radar_bev, range_azimuth_magnitude
-from radarsfd_core.radar_config import default_radar_config
+from radarsfd_core.radar.adc import cube_to_dca1000
+from radarsfd_core.radar.geometry import polar_axes
+from radarsfd_core.radar.preprocess import radar_bev, range_azimuth_magnitude
+from radarsfd_core.radar.config import default_radar_config
 from radarsfd_core.sim.radar import RadarSimParams, RadarSimulator, _tone_sums
 from radarsfd_core.sim.scenes import MATERIALS, Scene, corner_reflector_scene, generate_scene
 

@@ -1,14 +1,14 @@
 """Replay a recorded bag through the node's own per-frame code and score it against the lidar.
 
 :func:`replay_bag` reads radar frames paired with the nearest lidar scan
-(:func:`radarsfd_core.bags.iter_radar_lidar_pairs`: ROS 1 or ROS 2 bags, the simulator's
+(:func:`radarsfd_core.io.bags.iter_radar_lidar_pairs`: ROS 1 or ROS 2 bags, the simulator's
 ``sensor_msgs/Image`` 16SC2 carrier and the other raw-ADC types that module reads), runs each
 frame through :class:`~radarsfd_core.frame_processing.FrameProcessor` (exactly what
 ``densify_node`` runs), and scores three methods with the RadarHD protocol against the lidar
 cropped the RadarHD way:
 
 - ``radarsfd``     the densified BEV above the point threshold (``FrameResult.polar_uint8``);
-- ``cfar``         2-D CA-CFAR on the same ADC cube (:func:`radarsfd_core.cfar.cfar_bev`);
+- ``cfar``         2-D CA-CFAR on the same ADC cube (:func:`radarsfd_core.radar.cfar.cfar_bev`);
 - ``radar_input``  the radar BEV the model sees (``FrameResult.radar_bev``).
 
 Lidar ground truth (RadarHD's ``L_*.png`` recipe): points of the paired scan with x > 0,
@@ -36,13 +36,13 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from radarsfd_core.bags import bag_typestore, iter_radar_lidar_pairs
-from radarsfd_core.cfar import cfar_bev
+from radarsfd_core.io.bags import bag_typestore, iter_radar_lidar_pairs
+from radarsfd_core.radar.cfar import cfar_bev
 from radarsfd_core.errors import BagError
-from radarsfd_core.evaluate import EvaluationResult, FrameId, write_evaluation_outputs
+from radarsfd_core.eval.evaluate import EvaluationResult, FrameId, write_evaluation_outputs
 from radarsfd_core.frame_processing import FrameProcessor, FrameResult
-from radarsfd_core.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, OccupancyGridArray, points_to_polar_image
-from radarsfd_core.metrics import FrameScore, polar_to_eval_points, score_polar_pair, summarize
+from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, OccupancyGridArray, points_to_polar_image
+from radarsfd_core.eval.metrics import FrameScore, polar_to_eval_points, score_polar_pair, summarize
 
 __all__ = [
     "LIDAR_Z_LIMIT_M",

@@ -36,10 +36,10 @@ import torch
 from diffusers import AutoencoderTiny, DDIMScheduler, UNet2DConditionModel
 
 from radarsfd_core.errors import BevFormatError, CheckpointError, ConfigError
-from radarsfd_core.models.autoencoder import freeze_module
-from radarsfd_core.models.conditioning import ALIGNMENTS, decode_latent, denoise, radar_latent
-from radarsfd_core.models.cond_encoder import RadarTokenEncoder
-from radarsfd_core.models._loading import load_diffusers_dir
+from radarsfd_core.model.models.autoencoder import freeze_module
+from radarsfd_core.model.models.conditioning import ALIGNMENTS, decode_latent, denoise, radar_latent
+from radarsfd_core.model.models.cond_encoder import RadarTokenEncoder
+from radarsfd_core.model.models._loading import load_diffusers_dir
 
 __all__ = ["PIPELINE_CONFIG_NAME", "PipelineConfig", "RadarSFDOutput", "RadarSFDPipeline"]
 
@@ -337,6 +337,6 @@ class RadarSFDPipeline:
 
     def points(self, bev: np.ndarray, threshold: float | None = None) -> np.ndarray:
         """One (x, y) point in metres per polar cell above the threshold, ``(N,2)`` float32 (single BEV)."""
-        from radarsfd_core.geometry import polar_image_to_points
+        from radarsfd_core.radar.geometry import polar_image_to_points
 
         return polar_image_to_points(self.to_uint8(bev, threshold), 127)

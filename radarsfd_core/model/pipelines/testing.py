@@ -10,11 +10,11 @@ from typing import Literal
 
 import torch
 
-from radarsfd_core.models.autoencoder import build_autoencoder
-from radarsfd_core.models.cond_encoder import RadarTokenEncoder
-from radarsfd_core.models.unet import UNET_PRESETS, build_unet
-from radarsfd_core.pipelines.radarsfd_pipeline import PipelineConfig, RadarSFDPipeline
-from radarsfd_core.schedulers import make_ddim
+from radarsfd_core.model.models.autoencoder import build_autoencoder
+from radarsfd_core.model.models.cond_encoder import RadarTokenEncoder
+from radarsfd_core.model.models.unet import UNET_PRESETS, build_unet
+from radarsfd_core.model.pipelines.radarsfd_pipeline import PipelineConfig, RadarSFDPipeline
+from radarsfd_core.model.schedulers import make_ddim
 
 __all__ = ["make_tiny_pipeline"]
 

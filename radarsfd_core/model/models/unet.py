@@ -2,7 +2,7 @@
 
 Input channels: ``concat`` conditioning feeds ``[radar latent (4), noisy lidar latent (4)]`` = 8
 channels (Marigold's order); ``cross_attn`` feeds the 4-channel noisy lidar latent and attends to
-radar tokens (:class:`~radarsfd_core.models.cond_encoder.RadarTokenEncoder`).
+radar tokens (:class:`~radarsfd_core.model.models.cond_encoder.RadarTokenEncoder`).
 
 Presets:
 - ``marigold``: the SD2 / Marigold U-Net (865 M), 8 in channels; init from a local
@@ -24,7 +24,7 @@ import torch
 from diffusers import UNet2DConditionModel
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.models._loading import load_diffusers_dir
+from radarsfd_core.model.models._loading import load_diffusers_dir
 
 __all__ = ["UNET_PRESETS", "build_unet", "load_unet", "unet_uses_cross_attention", "widen_conv_in"]
 

@@ -15,7 +15,7 @@ from typing import Iterable, Mapping, NamedTuple, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radarsfd_core.geometry import (
+from radarsfd_core.radar.geometry import (
     EVAL_PIXEL_THRESHOLD,
     cartesian_image_to_points,
     polar_to_cartesian_image,

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from diffusers import AutoencoderTiny, UNet2DConditionModel
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.models.autoencoder import decode_bev, encode_bev
+from radarsfd_core.model.models.autoencoder import decode_bev, encode_bev
 
 __all__ = ["ALIGNMENTS", "decode_latent", "denoise", "encode_latent", "radar_latent"]
 

@@ -1,6 +1,6 @@
 """Dataset readers: RadarHD ``dataset_5`` layout and helpers shared by training and evaluation."""
 
-from radarsfd_core.datasets.radarhd import (
+from radarsfd_core.io.datasets.radarhd import (
     RadarHDPair,
     default_radarhd_root,
     list_pairs,

@@ -4,7 +4,7 @@ Topics the writer produces (names are options of both sides):
 
 ============== ============================ =====================================================
 /radar/adc     sensor_msgs/msg/Image        one ADC frame: the 16SC2 carrier of
-                                            :mod:`radarsfd_core.adc` (height = chirps x rx,
+                                            :mod:`radarsfd_core.radar.adc` (height = chirps x rx,
                                             width = samples, step = width x 4, frame ``radar``)
 /lidar/points  sensor_msgs/msg/PointCloud2  x, y, z, intensity float32, frame ``lidar``
 /tf_static     tf2_msgs/msg/TFMessage       base_link -> radar, base_link -> lidar (transient local)
@@ -50,9 +50,9 @@ from typing import Any, Iterator, Literal, NamedTuple, Sequence
 
 import numpy as np
 
-from radarsfd_core.adc import cube_from_carrier, cube_to_carrier
+from radarsfd_core.radar.adc import cube_from_carrier, cube_to_carrier
 from radarsfd_core.errors import AdcFormatError, BagError, ConfigError
-from radarsfd_core.radar_config import RadarConfig, load_radar_config, radar_config_from_yaml, radar_config_to_yaml
+from radarsfd_core.radar.config import RadarConfig, load_radar_config, radar_config_from_yaml, radar_config_to_yaml
 
 __all__ = [
     "COLORADAR_CUBE_MSG",
@@ -194,7 +194,7 @@ def _transform(store, stamp_ns: int, parent: str, child: str, xyz, yaw: float):
 
 
 def image_message(store, cube: np.ndarray, stamp_ns: int, frame_id: str):
-    """``sensor_msgs/msg/Image`` carrying ``cube`` (16SC2 layout of :func:`radarsfd_core.adc.cube_to_carrier`)."""
+    """``sensor_msgs/msg/Image`` carrying ``cube`` (16SC2 layout of :func:`radarsfd_core.radar.adc.cube_to_carrier`)."""
     c = cube_to_carrier(cube)
     return store.types[_IMAGE](
         header=_header(store, stamp_ns, frame_id),

@@ -22,7 +22,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from radarsfd_core.errors import AdcFormatError
-from radarsfd_core.radar_config import RadarConfig
+from radarsfd_core.radar.config import RadarConfig
 
 __all__ = [
     "BYTES_PER_COMPLEX_SAMPLE",

@@ -486,7 +486,7 @@ def radar_config_from_mmwave_json(source: str | Path | Mapping[str, Any], name: 
 
     Takes a path or the already-parsed dict. Requires complex 16-bit ADC output,
     non-interleaved channels (``chInterleave`` 1) and two LVDS lanes, the layout
-    :func:`radarsfd_core.adc.cube_from_dca1000` decodes; ``iqSwapSel`` becomes ``iq_swap``.
+    :func:`radarsfd_core.radar.adc.cube_from_dca1000` decodes; ``iqSwapSel`` becomes ``iq_swap``.
     Antenna positions assume the AWR1843BOOST / IWR6843ISK layout.
     """
     if isinstance(source, Mapping):

@@ -18,7 +18,7 @@ Conventions:
 - Heatmaps here are ``(range, azimuth)``, columns ordered by *increasing* ``sin(az)`` (column 0
   = -1, the right), the same left-right order as the BEV; RadarHD's own array is transposed
   with ``sin(az) = -2 * linspace(-0.5, 0.5, 64)`` (decreasing). The values are RadarHD's, bit for
-  bit, only reversed. With the phase model of :mod:`radarsfd_core.synthetic` a target at
+  bit, only reversed. With the phase model of :mod:`radarsfd_core.sim.point_targets` a target at
   +y (left) lands at BEV column > 32.
 - Range axis: ``linspace(0, config.range_axis_max_m, n)`` when set (RadarHD: 21.59 m), else
   the physical bin centres ``k * range_resolution_m``.
@@ -35,10 +35,10 @@ from typing import NamedTuple, Sequence
 import numpy as np
 import scipy.fft
 
-from radarsfd_core.adc import validate_cube
+from radarsfd_core.radar.adc import validate_cube
 from radarsfd_core.errors import AdcFormatError, ConfigError
-from radarsfd_core.geometry import N_RANGE, RADAR_AZ_BINS, RANGE_MAX_M, polar_axes
-from radarsfd_core.radar_config import RadarConfig
+from radarsfd_core.radar.geometry import N_RANGE, RADAR_AZ_BINS, RANGE_MAX_M, polar_axes
+from radarsfd_core.radar.config import RadarConfig
 
 __all__ = [
     "ANGLE_FFT_SIZE",

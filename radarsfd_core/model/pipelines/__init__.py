@@ -1,6 +1,6 @@
 """Inference pipelines: :class:`RadarSFDPipeline` (radar BEV -> lidar-like BEV) and test fixtures."""
 
-from radarsfd_core.pipelines.radarsfd_pipeline import (
+from radarsfd_core.model.pipelines.radarsfd_pipeline import (
     PIPELINE_CONFIG_NAME,
     PipelineConfig,
     RadarSFDOutput,

@@ -25,7 +25,7 @@ import torch
 from diffusers import AutoencoderTiny
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.models._loading import load_diffusers_dir
+from radarsfd_core.model.models._loading import load_diffusers_dir
 
 __all__ = [
     "AE_PRESETS",

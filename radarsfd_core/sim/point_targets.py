@@ -3,7 +3,7 @@
 The phase model, shared with the simulator: a target seen by TX ``t`` and RX ``r`` has
 round-trip delay ``tau = (2 R - (p_t + p_r) . u) / c`` (far field: ``u`` the unit vector to
 the target, ``p`` antenna positions in metres, azimuth along +y = left, elevation along +z,
-see :mod:`radarsfd_core.radar_config`). The de-chirped complex baseband sample at fast time
+see :mod:`radarsfd_core.radar.config`). The de-chirped complex baseband sample at fast time
 ``t`` after the ramp starts is::
 
     s(t) = A * exp(j 2 pi (f0 tau + S tau t - S tau^2 / 2))
@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 
 from radarsfd_core.errors import SimulationError
-from radarsfd_core.radar_config import SPEED_OF_LIGHT_M_S, RadarConfig
+from radarsfd_core.radar.config import SPEED_OF_LIGHT_M_S, RadarConfig
 
 __all__ = [
     "Target",

@@ -1,6 +1,6 @@
 """A loaded model as an evaluation method: radar BEV (uint8 256 x 64) -> scored polar image.
 
-Sits on top of :class:`~radarsfd_core.pipelines.RadarSFDPipeline`: the model loads once,
+Sits on top of :class:`~radarsfd_core.model.pipelines.RadarSFDPipeline`: the model loads once,
 each call densifies one frame and thresholds it with the model's validation-chosen
 ``point_threshold`` via ``pipeline.to_uint8`` (the same rule the node publishes with).
 """
@@ -24,7 +24,7 @@ def polar_predictor(
     dtype: Literal["float32", "bfloat16"] = "bfloat16",
 ) -> Callable[[np.ndarray], np.ndarray]:
     """Load ``model_dir`` once; return ``radar_bev -> uint8 (256, 512)`` polar prediction."""
-    from radarsfd_core.pipelines import RadarSFDPipeline
+    from radarsfd_core.model.pipelines import RadarSFDPipeline
 
     pipe = RadarSFDPipeline.from_pretrained(model_dir, device=device, dtype=dtype)
 

@@ -22,15 +22,15 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from radarsfd_core.datasets.radarhd import (
+from radarsfd_core.io.datasets.radarhd import (
     RadarHDPair,
     list_pairs,
     load_png,
     radarhd_prediction_path,
 )
 from radarsfd_core.errors import DatasetError
-from radarsfd_core.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
-from radarsfd_core.metrics import FrameScore, plot_cdf, score_polar_pair, summarize
+from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
+from radarsfd_core.eval.metrics import FrameScore, plot_cdf, score_polar_pair, summarize
 
 __all__ = [
     "EvaluationResult",

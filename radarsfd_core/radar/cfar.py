@@ -26,10 +26,10 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from radarsfd_core.adc import validate_cube
+from radarsfd_core.radar.adc import validate_cube
 from radarsfd_core.errors import AdcFormatError, BevFormatError, ConfigError
-from radarsfd_core.geometry import N_RANGE, RADAR_AZ_BINS, check_polar_image
-from radarsfd_core.preprocess import (
+from radarsfd_core.radar.geometry import N_RANGE, RADAR_AZ_BINS, check_polar_image
+from radarsfd_core.radar.preprocess import (
     LIGHT_THRESHOLD,
     SKIP_RANGE_BINS,
     angle_fft,
@@ -37,7 +37,7 @@ from radarsfd_core.preprocess import (
     range_fft,
     select_virtual_arrays,
 )
-from radarsfd_core.radar_config import RadarConfig
+from radarsfd_core.radar.config import RadarConfig
 
 __all__ = [
     "CFAR_THRESHOLD_DB",
@@ -105,7 +105,7 @@ def ca_cfar_2d(
 def integrated_magnitude(cube: np.ndarray, config: RadarConfig, loops: int = DEFAULT_LOOPS) -> np.ndarray:
     """float64 ``(range_bins, 64)`` sqrt of the range-azimuth power averaged over the first ``loops`` loops.
 
-    Same stages as :func:`radarsfd_core.preprocess.range_azimuth_magnitude`, which is the ``loops=1`` case.
+    Same stages as :func:`radarsfd_core.radar.preprocess.range_azimuth_magnitude`, which is the ``loops=1`` case.
     """
     if isinstance(loops, bool) or not isinstance(loops, int) or not 1 <= loops <= config.num_loops:
         raise ConfigError(f"loops: expected an integer in 1..{config.num_loops}, got {loops!r}")

@@ -1,0 +1,1 @@
+"""Input / output: ROS bags (read and write), message payloads, datasets on disk."""

@@ -1,0 +1,1 @@
+"""The radar signal chain: configuration, raw ADC parsing, RadarHD BEV preprocessing, CFAR, BEV geometry."""
