@@ -7,6 +7,8 @@ run_dir: runs/cpu_v2
 data:
   every: 1
   mirror: true
+latent_cache:
+  enabled: false       # 38 k pairs would take ~5 h to cache on one fp32 core; on-the-fly encoding sees fresh pairs at once
 autoencoder:
   path: models/radarsfd-cpu-s/vae      # the frozen AE of the shipped model (its latents)
 model:
