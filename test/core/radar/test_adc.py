@@ -22,7 +22,7 @@ from radarsfd_core.radar.adc import (
 from radarsfd_core.errors import AdcFormatError
 from radarsfd_core.radar.config import RadarConfig, default_radar_config, radar_config_from_mmwave_json
 
-REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().parents[3] / "shared" / "real_adc"))
+REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().parents[4] / "shared" / "real_adc"))
 CAPTURE = REAL_ADC / "iwr6843_dca1000"
 needs_real_adc = pytest.mark.skipif(
     not (CAPTURE / "adc_data.bin").is_file(), reason=f"real DCA1000 capture not found at {CAPTURE}"

@@ -24,7 +24,7 @@ from radarsfd_core.radar.config import (
     radar_config_to_yaml,
 )
 
-REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().parents[3] / "shared" / "real_adc"))
+REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().parents[4] / "shared" / "real_adc"))
 MMWAVE_JSON = REAL_ADC / "iwr6843_dca1000" / "mmwaveDevice.mmwave.json"
 needs_real_adc = pytest.mark.skipif(not MMWAVE_JSON.is_file(), reason=f"real ADC capture not found at {REAL_ADC}")
 

@@ -23,7 +23,7 @@ from radarsfd_core.radar.preprocess import (
 from radarsfd_core.radar.config import RadarConfig, default_radar_config
 from radarsfd_core.sim.point_targets import point_target_cube
 
-RADARHD = Path(os.environ.get("RADARSFD_RADARHD", Path(__file__).resolve().parents[3] / "shared" / "radarhd"))
+RADARHD = Path(os.environ.get("RADARSFD_RADARHD", Path(__file__).resolve().parents[4] / "shared" / "radarhd"))
 RADAR_PNGS = RADARHD / "dataset_5" / "train" / "radar"
 
 
@@ -201,7 +201,7 @@ def test_other_configs_use_physical_range_bins() -> None:
     assert abs(row - exp_row) <= 1 and abs(col - exp_col) <= 1
 
 
-REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().parents[3] / "shared" / "real_adc"))
+REAL_ADC = Path(os.environ.get("RADARSFD_REAL_ADC", Path(__file__).resolve().parents[4] / "shared" / "real_adc"))
 
 
 @pytest.mark.skipif(not (REAL_ADC / "iwr6843_dca1000" / "adc_data.bin").is_file(), reason=f"no capture at {REAL_ADC}")

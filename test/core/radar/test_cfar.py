@@ -22,7 +22,7 @@ from radarsfd_core.radar.preprocess import heatmap_axes, radar_bev, range_azimut
 from radarsfd_core.radar.config import RadarConfig, default_radar_config
 from radarsfd_core.sim.point_targets import point_target_cube
 
-RADARHD = Path(os.environ.get("RADARSFD_RADARHD", Path(__file__).resolve().parents[3] / "shared" / "radarhd"))
+RADARHD = Path(os.environ.get("RADARSFD_RADARHD", Path(__file__).resolve().parents[4] / "shared" / "radarhd"))
 RADAR_PNGS = RADARHD / "dataset_5" / "test" / "radar"
 TARGET = (5.0 + 0.0, np.deg2rad(25.0), 300.0)
 
