@@ -32,7 +32,7 @@ and with ``write_bag`` a ROS 2 bag of the node's output topics, stamped with the
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal, NamedTuple, Sequence
 
 import numpy as np
 
@@ -173,14 +173,14 @@ class _OutputBag:
 
 
 # -- pictures ---------------------------------------------------------------------------------
-def plot_frame_grid(samples: list[tuple[str, dict[str, np.ndarray]]], path: str | Path) -> Path:
+def plot_frame_grid(samples: list[tuple[str, dict[str, np.ndarray]]], path: str | Path,
+                    columns: Sequence[str] = ("radar_input", "cfar", "radarsfd", "lidar")) -> Path:
     """Rows = frames, columns = methods; each panel the scored points in metres (x forward = up, left = left)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    columns = ["radar_input", "cfar", "radarsfd", "lidar"]
     fig, axes = plt.subplots(len(samples), len(columns), figsize=(3.0 * len(columns), 2.0 * len(samples) + 0.6),
                              squeeze=False, constrained_layout=True)
     for row, (label, images) in enumerate(samples):
