@@ -52,7 +52,7 @@ def default_radarhd_root() -> Path:
     env = os.environ.get("RADARSFD_RADARHD")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2].parent / "shared" / "radarhd"
+    return Path(__file__).resolve().parents[3].parent / "shared" / "radarhd"
 
 
 def list_pairs(
