@@ -7,18 +7,36 @@
   <maintainer email="radarsfd-maintainers@lists.radarsfd.org">RadarSFD maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every runtime dependency under its rosdep key (test/packaging/test_dependencies.py checks each
+       import of the package against this list). Keys marked "rosdep/radarsfd.yaml" are defined by the
+       rosdep file shipped in this repository; the others are in the default rosdep database. -->
+  <!-- ROS 2 -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+
+  <!-- Python, from apt -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+
+  <!-- Python, from pip (rosdep/radarsfd.yaml) -->
+  <exec_depend>python3-torch-pip</exec_depend>
+  <exec_depend>python3-diffusers-pip</exec_depend>
+  <exec_depend>python3-safetensors-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
