@@ -20,6 +20,8 @@ from radarsfd_core.errors import RadarSFDError
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("radarsfd_core.commands.evaluate", "score methods on RadarHD data with the RadarHD protocol"),
     "simulate": ("radarsfd_core.commands.simulate", "write a simulated radar + lidar ROS 2 bag"),
+    "demo": ("radarsfd_core.commands.demo", "the shipped model on the shipped real RadarHD sample, then a simulated raw-ADC run"),
+    "build-demo-sample": ("radarsfd_core.commands.build_demo_sample", "rebuild the shipped RadarHD sample from a RadarHD clone"),
     "train-autoencoder": ("radarsfd_core.commands.train_autoencoder", "train the BEV autoencoder"),
     "train": ("radarsfd_core.commands.train", "train the latent diffusion denoiser"),
 }
