@@ -40,10 +40,12 @@ def colcon_install(tmp_path_factory) -> Path:
 
 
 def installed_env(install: Path) -> dict[str, str]:
-    """The environment `source install/setup.bash` would give: prefix path and site-packages."""
+    """The environment of an activated venv plus `source install/setup.bash`: python3 on PATH is this
+    interpreter (the executables start with ``#!/usr/bin/env python3``), prefix path and site-packages."""
     prefix = install / "radarsfd_ros"
     site = next((prefix / "lib").glob("python3*/site-packages"))
     env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
     env["AMENT_PREFIX_PATH"] = f"{prefix}{os.pathsep}{env.get('AMENT_PREFIX_PATH', '')}".rstrip(os.pathsep)
     env["PYTHONPATH"] = f"{site}{os.pathsep}{env.get('PYTHONPATH', '')}".rstrip(os.pathsep)
     return env
@@ -64,3 +66,20 @@ def test_radarsfd_runs_from_lib_pkg(colcon_install):
     assert share.returncode == 0, share.stderr
     assert Path(share.stdout.strip()) == colcon_install / "radarsfd_ros" / "share" / "radarsfd_ros"
     assert (Path(share.stdout.strip()) / "package.xml").is_file()
+
+
+def test_executables_use_the_python_on_path(colcon_install):
+    """``[build_scripts] executable``: the shebang names no build-machine interpreter, so an apt Jazzy
+    build runs with the venv python3 that holds torch; a python3 earlier on PATH is the one that runs."""
+    lib = colcon_install / "radarsfd_ros" / "lib" / "radarsfd_ros"
+    for exe in sorted(lib.iterdir()):
+        first = exe.read_text(errors="replace").splitlines()[0]
+        assert first == "#!/usr/bin/env python3", f"{exe.name}: shebang {first!r}"
+    venv_bin = Path(sys.executable).parent  # this venv, as `source .venv/bin/activate` puts it first
+    env = installed_env(colcon_install)
+    env["PATH"] = f"{venv_bin}{os.pathsep}/usr/bin{os.pathsep}/bin"
+    probe = "import sys, torch, diffusers; print(sys.prefix)"
+    out = subprocess.run(["/usr/bin/env", "python3", "-c", probe], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and Path(out.stdout.strip()) == Path(sys.prefix), out.stderr
+    ran = subprocess.run([str(lib / "radarsfd"), "--version"], env=env, capture_output=True, text=True, timeout=120)
+    assert ran.returncode == 0, ran.stderr
