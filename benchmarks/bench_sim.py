@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from radarsfd_core.io.bags import SimBagWriter, iter_radar_lidar_pairs
+from radarsfd_core.io.bag_writer import SimBagWriter
+from radarsfd_core.io.bags import iter_radar_lidar_pairs
 from radarsfd_core.radar.config import default_radar_config
 from radarsfd_core.sim.lidar import simulate_scan
 from radarsfd_core.sim.radar import RadarSimulator

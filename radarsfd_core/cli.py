@@ -20,6 +20,9 @@ from radarsfd_core.errors import RadarSFDError
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("radarsfd_core.commands.evaluate", "score methods on RadarHD data with the RadarHD protocol"),
     "simulate": ("radarsfd_core.commands.simulate", "write a simulated radar + lidar ROS 2 bag"),
+    "bag-replay": ("radarsfd_core.commands.bag_replay", "replay a recorded bag through the node's per-frame code, scored"),
+    "calibrate-threshold": ("radarsfd_core.commands.calibrate_threshold",
+                            "choose a model's point threshold on the validation split"),
     "demo": ("radarsfd_core.commands.demo", "the shipped model on the shipped real RadarHD sample, then a simulated raw-ADC run"),
     "build-demo-sample": ("radarsfd_core.commands.build_demo_sample", "rebuild the shipped RadarHD sample from a RadarHD clone"),
     "train-autoencoder": ("radarsfd_core.commands.train_autoencoder", "train the BEV autoencoder"),

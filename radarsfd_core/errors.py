@@ -32,6 +32,10 @@ class CheckpointError(RadarSFDError, ValueError):
     """A model checkpoint is missing, corrupt or does not match its config."""
 
 
+class MessageFormatError(RadarSFDError, ValueError):
+    """A ROS message payload (PointCloud2, OccupancyGrid, Image) does not match its declared layout."""
+
+
 class BagError(RadarSFDError, ValueError):
     """A ROS bag is missing topics, truncated, or carries messages we cannot decode."""
 

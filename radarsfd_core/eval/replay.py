@@ -24,43 +24,42 @@ Outputs in ``out_dir`` (the ``radarsfd evaluate`` schema, :func:`evaluate.write_
     cdf.png         per-frame CD / MHD distributions
     frames.png      a grid of sample frames: radar input, CFAR, RadarSFD, lidar truth (metres)
 
-and with ``write_bag`` a ROS 2 bag of the node's output topics, stamped with the input stamps:
-``/radarsfd/points`` (PointCloud2), ``/radarsfd/occupancy`` (OccupancyGrid, transient local),
-``/radarsfd/bev`` (Image 32FC1).
+and with ``write_bag`` a ROS 2 bag of the node's output topics, stamped with the input stamps
+(:class:`radarsfd_core.io.bag_writer.NodeOutputBagWriter`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal, NamedTuple, Sequence
+from contextlib import nullcontext
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from radarsfd_core.io.bags import bag_typestore, iter_radar_lidar_pairs
-from radarsfd_core.radar.cfar import cfar_bev
 from radarsfd_core.errors import BagError
 from radarsfd_core.eval.evaluate import EvaluationResult, FrameId, write_evaluation_outputs
-from radarsfd_core.frame_processing import FrameProcessor, FrameResult
-from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, OccupancyGridArray, points_to_polar_image
-from radarsfd_core.eval.metrics import FrameScore, polar_to_eval_points, score_polar_pair, summarize
+from radarsfd_core.eval.metrics import FrameScore, score_polar_pair, summarize
+from radarsfd_core.eval.plots import plot_frame_grid
+from radarsfd_core.frame_processing import FrameProcessor
+from radarsfd_core.io.bag_writer import NodeOutputBagWriter, Storage
+from radarsfd_core.io.bags import bag_typestore, iter_radar_lidar_pairs
+from radarsfd_core.radar.cfar import cfar_bev
+from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, points_to_polar_image
 
 __all__ = [
     "LIDAR_Z_LIMIT_M",
     "METHODS",
-    "OUTPUT_TOPICS",
     "ReplayResult",
     "crop_lidar_radarhd",
+    "format_replay_report",
     "latency_summary",
     "lidar_polar_image",
-    "plot_frame_grid",
     "replay_bag",
 ]
 
 #: RadarHD keeps lidar points within this height of the lidar, metres
 LIDAR_Z_LIMIT_M = 0.3
 METHODS = ("radarsfd", "cfar", "radar_input")
-#: output bag topics (the node's, absolute)
-OUTPUT_TOPICS = {"points": "/radarsfd/points", "occupancy": "/radarsfd/occupancy", "bev": "/radarsfd/bev"}
 _STAGES = ("preprocess_ms", "inference_ms", "postprocess_ms", "total_ms")
 
 
@@ -101,107 +100,6 @@ def latency_summary(timings: list[dict[str, float]]) -> dict[str, dict[str, floa
     return out
 
 
-# -- output bag -------------------------------------------------------------------------------
-class _OutputBag:
-    """A rosbags ROS 2 writer of the node's output topics (context manager, refuses an existing path)."""
-
-    def __init__(self, path: Path, storage: Literal["mcap", "sqlite3"] = "mcap"):
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
-        if path.exists():
-            raise BagError(f"write_bag: {path} exists already; refusing to overwrite")
-        plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-        if storage not in plugins:
-            raise BagError(f"storage: expected 'mcap' or 'sqlite3', got {storage!r}")
-        self.path = path
-        self.store = bag_typestore()
-        self._writer = Writer(path, version=Writer.VERSION_LATEST, storage_plugin=plugins[storage])
-        self._conn: dict[str, Any] = {}
-
-    def __enter__(self) -> "_OutputBag":
-        from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-
-        self._writer.open()
-        zero = QosTime(sec=0, nsec=0)
-        latched = [Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, zero, zero,
-                       QosLiveliness.AUTOMATIC, zero, False)]
-        w, st = self._writer, self.store
-        self._conn = {
-            "points": w.add_connection(OUTPUT_TOPICS["points"], "sensor_msgs/msg/PointCloud2", typestore=st),
-            "occupancy": w.add_connection(OUTPUT_TOPICS["occupancy"], "nav_msgs/msg/OccupancyGrid", typestore=st,
-                                          offered_qos_profiles=latched),
-            "bev": w.add_connection(OUTPUT_TOPICS["bev"], "sensor_msgs/msg/Image", typestore=st),
-        }
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._writer.close()
-
-    def _header(self, stamp_ns: int, frame_id: str):
-        t = self.store.types
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id)
-
-    def write(self, result: FrameResult, stamp_ns: int, frame_id: str) -> None:
-        t = self.store.types
-        header = self._header(stamp_ns, frame_id)
-        n = len(result.points)
-        rec = np.empty((n, 4), dtype="<f4")
-        rec[:, :3], rec[:, 3] = result.points, result.intensity
-        fields = [t["sensor_msgs/msg/PointField"](name=name, offset=4 * i, datatype=7, count=1)
-                  for i, name in enumerate(("x", "y", "z", "intensity"))]
-        cloud = t["sensor_msgs/msg/PointCloud2"](
-            header=header, height=1, width=n, fields=fields, is_bigendian=False, point_step=16, row_step=16 * n,
-            data=rec.reshape(-1).view(np.uint8), is_dense=True)
-        grid = self._grid(result.occupancy, header)
-        bev = np.ascontiguousarray(result.bev, dtype="<f4")
-        image = t["sensor_msgs/msg/Image"](header=header, height=bev.shape[0], width=bev.shape[1], encoding="32FC1",
-                                           is_bigendian=0, step=4 * bev.shape[1], data=bev.reshape(-1).view(np.uint8))
-        for key, msg, msgtype in (("points", cloud, "sensor_msgs/msg/PointCloud2"),
-                                  ("occupancy", grid, "nav_msgs/msg/OccupancyGrid"),
-                                  ("bev", image, "sensor_msgs/msg/Image")):
-            self._writer.write(self._conn[key], int(stamp_ns), self.store.serialize_cdr(msg, msgtype))
-
-    def _grid(self, grid: OccupancyGridArray, header):
-        t = self.store.types
-        pose = t["geometry_msgs/msg/Pose"](
-            position=t["geometry_msgs/msg/Point"](x=float(grid.origin_xy[0]), y=float(grid.origin_xy[1]), z=0.0),
-            orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
-        info = t["nav_msgs/msg/MapMetaData"](map_load_time=header.stamp, resolution=float(grid.resolution_m),
-                                             width=int(grid.data.shape[1]), height=int(grid.data.shape[0]), origin=pose)
-        return t["nav_msgs/msg/OccupancyGrid"](header=header, info=info, data=np.ascontiguousarray(grid.data).reshape(-1))
-
-
-# -- pictures ---------------------------------------------------------------------------------
-def plot_frame_grid(samples: list[tuple[str, dict[str, np.ndarray]]], path: str | Path,
-                    columns: Sequence[str] = ("radar_input", "cfar", "radarsfd", "lidar")) -> Path:
-    """Rows = frames, columns = methods; each panel the scored points in metres (x forward = up, left = left)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(samples), len(columns), figsize=(3.0 * len(columns), 2.0 * len(samples) + 0.6),
-                             squeeze=False, constrained_layout=True)
-    for row, (label, images) in enumerate(samples):
-        for col, name in enumerate(columns):
-            ax = axes[row, col]
-            pts = polar_to_eval_points(images[name])
-            ax.scatter(pts[:, 1], pts[:, 0], s=0.3, c="k" if name == "lidar" else "tab:blue", linewidths=0)
-            ax.set_xlim(RANGE_MAX_M, -RANGE_MAX_M)  # +y (left) drawn on the left
-            ax.set_ylim(0, RANGE_MAX_M)
-            ax.set_aspect("equal")
-            ax.tick_params(labelsize=6)
-            if row == 0:
-                ax.set_title(name, fontsize=9)
-            if col == 0:
-                ax.set_ylabel(f"{label}\nx (m)", fontsize=7)
-    path = Path(path)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
 # -- the replay -------------------------------------------------------------------------------
 def _count_radar_messages(bag: Path, radar_topic: str) -> int | None:
     """Radar message count from the bag's index, for the progress bar (None when unknown)."""
@@ -227,7 +125,7 @@ def replay_bag(
     stop: int | None = None,
     every: int = 1,
     write_bag: str | Path | None = None,
-    storage: Literal["mcap", "sqlite3"] = "mcap",
+    storage: Storage = "mcap",
     grid_frames: int = 4,
     progress: bool = True,
 ) -> ReplayResult:
@@ -248,13 +146,11 @@ def replay_bag(
     timings: list[dict[str, float]] = []
     kept_images: list[tuple[int, dict[str, np.ndarray]]] = []
     skipped = 0
-    writer = _OutputBag(Path(write_bag), storage) if write_bag is not None else None
+    writer = NodeOutputBagWriter(write_bag, storage) if write_bag is not None else None
     total = _count_radar_messages(bag, radar_topic) if progress else None
     pairs = iter_radar_lidar_pairs(bag, radar_topic, lidar_topic, tolerance_s, config=radar_config)
     bar = tqdm(pairs, total=total, desc=f"replay {bag.name}", unit="frame", disable=not progress)
-    try:
-        if writer is not None:
-            writer.__enter__()
+    with writer if writer is not None else nullcontext(), bar:
         for index, pair in enumerate(bar):
             if index < start or (stop is not None and index >= stop) or (index - start) % every:
                 skipped += 1
@@ -273,12 +169,9 @@ def replay_bag(
             if len(kept_images) > 64:  # keep memory flat: thin the candidates for the picture grid
                 kept_images = kept_images[::2]
             if writer is not None:
-                writer.write(result, pair.stamp_ns, pair.radar_frame_id or "radar")
+                writer.write_frame(pair.stamp_ns, pair.radar_frame_id or "radar", result.points, result.intensity,
+                                   result.occupancy, result.bev)
             bar.set_postfix(cd=f"{scores['radarsfd'][-1].cd:.2f}", ms=f"{result.timings.total_ms:.0f}")
-    finally:
-        bar.close()
-        if writer is not None:
-            writer.__exit__(None, None, None)
     if not frames:
         raise BagError(f"bag {bag}: no radar frame paired with a lidar scan within {tolerance_s} s in the requested range")
 
@@ -299,3 +192,19 @@ def replay_bag(
     frames_path = plot_frame_grid([(f"frame {kept_images[i][0]}", kept_images[i][1]) for i in picks], out / "frames.png") \
         if grid_frames > 0 else None
     return ReplayResult(evaluation, latency, metrics_path, frames_path, Path(write_bag) if write_bag else None, skipped)
+
+
+def format_replay_report(result: ReplayResult, processor: FrameProcessor) -> str:
+    """The metrics table, the latency line (median, p95, max) and where the outputs went."""
+    from radarsfd_core.eval.evaluate import format_table
+
+    ev = result.evaluation
+    total = result.latency_ms["total_ms"]
+    s = processor.settings
+    lines = [
+        format_table(ev.summary, len(ev.frames)),
+        f"latency per frame (model {processor.model_name}, {s.steps} steps x {s.samples} samples): "
+        f"median {total['median']:.0f} ms, p95 {total['p95']:.0f} ms, max {total['max']:.0f} ms",
+        f"wrote {result.metrics_path}" + (f" and bag {result.bag_path}" if result.bag_path else ""),
+    ]
+    return "\n".join(lines)

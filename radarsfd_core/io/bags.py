@@ -1,21 +1,7 @@
-"""ROS bags of raw radar ADC frames and lidar scans: a ROS 2 Jazzy writer and a ROS 1 / ROS 2 reader.
+"""Reading ROS bags of raw radar ADC frames and lidar scans (ROS 1 and ROS 2), and the shared typestore.
 
-Topics the writer produces (names are options of both sides):
-
-============== ============================ =====================================================
-/radar/adc     sensor_msgs/msg/Image        one ADC frame: the 16SC2 carrier of
-                                            :mod:`radarsfd_core.radar.adc` (height = chirps x rx,
-                                            width = samples, step = width x 4, frame ``radar``)
-/lidar/points  sensor_msgs/msg/PointCloud2  x, y, z, intensity float32, frame ``lidar``
-/tf_static     tf2_msgs/msg/TFMessage       base_link -> radar, base_link -> lidar (transient local)
-/tf            tf2_msgs/msg/TFMessage       odom -> base_link, one per frame
-/odom          nav_msgs/msg/Odometry        the same pose and its velocity
-/radar/config  std_msgs/msg/String          the :class:`RadarConfig` as YAML (transient local)
-============== ============================ =====================================================
-
-Header stamps are the simulated capture times; the bag's log time equals the stamp. The
-radar config is also written as ``radar_config.yaml`` inside the bag directory, beside the
-storage file.
+Bags are written by :mod:`radarsfd_core.io.bag_writer` (simulated recordings, the node's outputs);
+message payload layouts live in :mod:`radarsfd_core.io.messages`.
 
 The reader, :func:`iter_radar_lidar_pairs`, pairs every radar frame with the lidar scan
 nearest in header stamp (within a tolerance) from any bag ``rosbags.highlevel.AnyReader``
@@ -46,13 +32,13 @@ import sqlite3
 import struct
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterator, Literal, NamedTuple, Sequence
+from typing import Iterator, NamedTuple, Sequence
 
 import numpy as np
 
-from radarsfd_core.radar.adc import cube_from_carrier, cube_to_carrier
-from radarsfd_core.errors import AdcFormatError, BagError, ConfigError
-from radarsfd_core.radar.config import RadarConfig, load_radar_config, radar_config_from_yaml, radar_config_to_yaml
+from radarsfd_core.errors import AdcFormatError, BagError, ConfigError, MessageFormatError
+from radarsfd_core.io.messages import cube_from_adc_image_msg, lidar_xyz_from_cloud_msg
+from radarsfd_core.radar.config import RadarConfig, load_radar_config, radar_config_from_yaml
 
 __all__ = [
     "COLORADAR_CUBE_MSG",
@@ -61,19 +47,11 @@ __all__ = [
     "XWR_RADAR_FRAME_FULL_MSG",
     "XWR_RADAR_FRAME_FULL_TYPE",
     "BagPair",
-    "BagTopics",
-    "Mount",
-    "SimBagWriter",
     "bag_typestore",
     "cube_from_radar_message",
-    "default_mounts",
-    "image_message",
     "iter_radar_lidar_pairs",
-    "pointcloud2_message",
-    "points_from_pointcloud2",
 ]
 
-Storage = Literal["mcap", "sqlite3"]
 CONFIG_FILENAME = "radar_config.yaml"
 
 XWR_RADAR_FRAME_FULL_TYPE = "xwr_raw_ros/msg/RadarFrameFull"
@@ -117,32 +95,6 @@ int16[] samples
 _IMAGE = "sensor_msgs/msg/Image"
 _CLOUD = "sensor_msgs/msg/PointCloud2"
 _RADAR_TYPES = (_IMAGE, XWR_RADAR_FRAME_FULL_TYPE, COLORADAR_CUBE_TYPE)
-_FLOAT32 = 7  # sensor_msgs/PointField.FLOAT32
-_POINT_DTYPE = {1: "i1", 2: "u1", 3: "<i2", 4: "<u2", 5: "<i4", 6: "<u4", 7: "<f4", 8: "<f8"}
-
-
-class BagTopics(NamedTuple):
-    """Topic names of a simulated bag."""
-
-    radar: str = "/radar/adc"
-    lidar: str = "/lidar/points"
-    config: str = "/radar/config"
-    odom: str = "/odom"
-    tf: str = "/tf"
-    tf_static: str = "/tf_static"
-
-
-class Mount(NamedTuple):
-    """A sensor's pose on the platform: ``base_link -> frame_id``, metres and radians (yaw only)."""
-
-    frame_id: str
-    xyz: tuple[float, float, float]
-    yaw: float = 0.0
-
-
-def default_mounts() -> tuple[Mount, Mount]:
-    """Radar and lidar share x, y and yaw (so the lidar ring is the radar's ground truth), lidar 10 cm higher."""
-    return Mount("radar", (0.10, 0.0, 0.20)), Mount("lidar", (0.10, 0.0, 0.30))
 
 
 class BagPair(NamedTuple):
@@ -170,223 +122,10 @@ def bag_typestore():
     return store
 
 
-# -- message construction ---------------------------------------------------------------------
-def _header(store, stamp_ns: int, frame_id: str):
-    t = store.types
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id)
-
-
-def _quaternion(store, yaw: float):
-    return store.types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=float(np.sin(yaw / 2)), w=float(np.cos(yaw / 2)))
-
-
-def _transform(store, stamp_ns: int, parent: str, child: str, xyz, yaw: float):
-    t = store.types
-    return t["geometry_msgs/msg/TransformStamped"](
-        header=_header(store, stamp_ns, parent),
-        child_frame_id=child,
-        transform=t["geometry_msgs/msg/Transform"](
-            translation=t["geometry_msgs/msg/Vector3"](x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
-            rotation=_quaternion(store, yaw),
-        ),
-    )
-
-
-def image_message(store, cube: np.ndarray, stamp_ns: int, frame_id: str):
-    """``sensor_msgs/msg/Image`` carrying ``cube`` (16SC2 layout of :func:`radarsfd_core.radar.adc.cube_to_carrier`)."""
-    c = cube_to_carrier(cube)
-    return store.types[_IMAGE](
-        header=_header(store, stamp_ns, frame_id),
-        height=c.height,
-        width=c.width,
-        encoding=c.encoding,
-        is_bigendian=c.is_bigendian,
-        step=c.step,
-        data=np.frombuffer(c.data, dtype=np.uint8),
-    )
-
-
-def pointcloud2_message(store, points: np.ndarray, intensity: np.ndarray | None, stamp_ns: int, frame_id: str):
-    """Unorganised ``PointCloud2`` with float32 x, y, z, intensity (16-byte points)."""
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
-    inten = np.zeros(len(pts), np.float32) if intensity is None else np.asarray(intensity, np.float32).reshape(-1)
-    if inten.shape[0] != pts.shape[0]:
-        raise BagError(f"intensity: expected {pts.shape[0]} values (one per point), got {inten.shape[0]}")
-    rec = np.empty((len(pts), 4), dtype="<f4")
-    rec[:, :3], rec[:, 3] = pts, inten
-    t = store.types
-    fields = [t["sensor_msgs/msg/PointField"](name=n, offset=4 * i, datatype=_FLOAT32, count=1)
-              for i, n in enumerate(("x", "y", "z", "intensity"))]
-    return t[_CLOUD](
-        header=_header(store, stamp_ns, frame_id),
-        height=1,
-        width=len(pts),
-        fields=fields,
-        is_bigendian=False,
-        point_step=16,
-        row_step=16 * len(pts),
-        data=rec.reshape(-1).view(np.uint8),
-        is_dense=True,
-    )
-
-
-def _odometry(store, stamp_ns: int, xy, yaw: float, velocity_xy, yaw_rate: float, z: float = 0.0):
-    t = store.types
-    c, s = np.cos(yaw), np.sin(yaw)
-    vx, vy = float(velocity_xy[0]), float(velocity_xy[1])
-    return t["nav_msgs/msg/Odometry"](
-        header=_header(store, stamp_ns, "odom"),
-        child_frame_id="base_link",
-        pose=t["geometry_msgs/msg/PoseWithCovariance"](
-            pose=t["geometry_msgs/msg/Pose"](
-                position=t["geometry_msgs/msg/Point"](x=float(xy[0]), y=float(xy[1]), z=float(z)),
-                orientation=_quaternion(store, yaw),
-            ),
-            covariance=np.zeros(36),
-        ),
-        twist=t["geometry_msgs/msg/TwistWithCovariance"](
-            twist=t["geometry_msgs/msg/Twist"](  # body frame (child_frame_id), REP-105
-                linear=t["geometry_msgs/msg/Vector3"](x=c * vx + s * vy, y=-s * vx + c * vy, z=0.0),
-                angular=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=float(yaw_rate)),
-            ),
-            covariance=np.zeros(36),
-        ),
-    )
-
-
-def _latched_qos():
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-
-    zero = QosTime(sec=0, nsec=0)
-    return [Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, zero, zero,
-                QosLiveliness.AUTOMATIC, zero, False)]
-
-
-class SimBagWriter:
-    """Writes a simulated recording as a ROS 2 Jazzy bag; a context manager, refusing existing paths.
-
-    ``write_frame`` takes one frame's data; static transforms and the config are written
-    with the first frame's stamp.
-    """
-
-    def __init__(
-        self,
-        path: str | Path,
-        config: RadarConfig,
-        storage: Storage = "mcap",
-        topics: BagTopics = BagTopics(),
-        mounts: tuple[Mount, Mount] | None = None,
-    ):
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
-        self.path = Path(path)
-        if self.path.exists():
-            raise BagError(f"out: {self.path} exists already; refusing to overwrite")
-        plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-        if storage not in plugins:
-            raise BagError(f"storage: expected 'mcap' or 'sqlite3', got {storage!r}")
-        self.config = config
-        self.topics = topics
-        self.mounts = default_mounts() if mounts is None else mounts
-        self.store = bag_typestore()
-        self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=plugins[storage])
-        self._conn: dict[str, Any] = {}
-        self._static_done = False
-        self.frames_written = 0
-        self.bytes_written = 0
-
-    def __enter__(self) -> "SimBagWriter":
-        try:
-            self._writer.open()
-        except Exception as exc:  # rosbags WriterError, OSError
-            raise BagError(f"out: cannot create bag {self.path}: {exc}") from None
-        w, st, tp = self._writer, self.store, self.topics
-        latched = _latched_qos()
-        self._conn = {
-            "radar": w.add_connection(tp.radar, _IMAGE, typestore=st),
-            "lidar": w.add_connection(tp.lidar, _CLOUD, typestore=st),
-            "tf_static": w.add_connection(tp.tf_static, "tf2_msgs/msg/TFMessage", typestore=st, offered_qos_profiles=latched),
-            "tf": w.add_connection(tp.tf, "tf2_msgs/msg/TFMessage", typestore=st),
-            "odom": w.add_connection(tp.odom, "nav_msgs/msg/Odometry", typestore=st),
-            "config": w.add_connection(tp.config, "std_msgs/msg/String", typestore=st, offered_qos_profiles=latched),
-        }
-        return self
-
-    def _write(self, key: str, msg, msgtype: str, stamp_ns: int) -> None:
-        raw = self.store.serialize_cdr(msg, msgtype)
-        self._writer.write(self._conn[key], int(stamp_ns), raw)
-        self.bytes_written += len(raw)
-
-    def write_frame(
-        self,
-        stamp_ns: int,
-        cube: np.ndarray,
-        lidar_points: np.ndarray,
-        lidar_intensity: np.ndarray | None,
-        base_xy,
-        base_yaw: float,
-        velocity_xy=(0.0, 0.0),
-        yaw_rate: float = 0.0,
-    ) -> None:
-        """Write one frame: radar carrier, lidar cloud, odometry and the odom -> base_link transform."""
-        st = self.store
-        radar_mount, lidar_mount = self.mounts
-        if not self._static_done:
-            tfs = [_transform(st, stamp_ns, "base_link", m.frame_id, m.xyz, m.yaw) for m in self.mounts]
-            self._write("tf_static", st.types["tf2_msgs/msg/TFMessage"](transforms=tfs), "tf2_msgs/msg/TFMessage", stamp_ns)
-            text = radar_config_to_yaml(self.config)
-            self._write("config", st.types["std_msgs/msg/String"](data=text), "std_msgs/msg/String", stamp_ns)
-            self._static_done = True
-        self._write("radar", image_message(st, cube, stamp_ns, radar_mount.frame_id), _IMAGE, stamp_ns)
-        self._write("lidar", pointcloud2_message(st, lidar_points, lidar_intensity, stamp_ns, lidar_mount.frame_id), _CLOUD, stamp_ns)
-        self._write("odom", _odometry(st, stamp_ns, base_xy, base_yaw, velocity_xy, yaw_rate), "nav_msgs/msg/Odometry", stamp_ns)
-        tf = _transform(st, stamp_ns, "odom", "base_link", (base_xy[0], base_xy[1], 0.0), base_yaw)
-        self._write("tf", st.types["tf2_msgs/msg/TFMessage"](transforms=[tf]), "tf2_msgs/msg/TFMessage", stamp_ns)
-        self.frames_written += 1
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None:  # keep what was written; metadata makes the partial bag readable
-            if self._writer.storage:
-                self._writer.close()
-            return
-        self._writer.close()
-        (self.path / CONFIG_FILENAME).write_text(radar_config_to_yaml(self.config), encoding="utf-8")
-
-
 # -- decoding ---------------------------------------------------------------------------------
 def _stamp_ns(msg) -> int:
     stamp = msg.header.stamp
     return int(stamp.sec) * 1_000_000_000 + int(getattr(stamp, "nanosec", getattr(stamp, "nsec", 0)))
-
-
-def points_from_pointcloud2(msg) -> np.ndarray:
-    """``(N, 3)`` float32 x, y, z of a ``PointCloud2`` (any point layout; NaN points dropped)."""
-    fields = {f.name: f for f in msg.fields}
-    missing = [n for n in "xyz" if n not in fields]
-    if missing:
-        raise BagError(f"PointCloud2: missing field(s) {missing}; has {sorted(fields)}")
-    n = int(msg.width) * int(msg.height)
-    step = int(msg.point_step)
-    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
-    if data.size < n * step or (msg.height > 1 and msg.row_step * msg.height > data.size):
-        raise BagError(f"PointCloud2: {data.size} data bytes cannot hold {n} points of {step} bytes")
-    order = ">" if msg.is_bigendian else "<"
-    names, formats, offsets = [], [], []
-    for name in "xyz":
-        f = fields[name]
-        if f.datatype not in _POINT_DTYPE:
-            raise BagError(f"PointCloud2: field {name!r} has unknown datatype {f.datatype}")
-        names.append(name)
-        formats.append(order + _POINT_DTYPE[f.datatype].lstrip("<"))
-        offsets.append(int(f.offset))
-    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
-    if msg.height > 1:
-        rows = data[: msg.row_step * msg.height].reshape(msg.height, msg.row_step)[:, : msg.width * step]
-        data = np.ascontiguousarray(rows).reshape(-1)
-    rec = data[: n * step].view(dtype)
-    pts = np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float32)
-    return pts[np.all(np.isfinite(pts), axis=1)]
 
 
 def _cube_from_xwr(msg, config: RadarConfig) -> np.ndarray:
@@ -436,8 +175,7 @@ def cube_from_radar_message(msg, msgtype: str, config: RadarConfig) -> np.ndarra
     Raises ``AdcFormatError`` / ``ConfigError`` (the reader turns them into ``BagError``).
     """
     if msgtype == _IMAGE:
-        return cube_from_carrier(msg.data, int(msg.height), int(msg.width), str(msg.encoding), int(msg.step),
-                                 int(msg.is_bigendian), config)
+        return cube_from_adc_image_msg(msg, config)
     if msgtype == XWR_RADAR_FRAME_FULL_TYPE:
         return _cube_from_xwr(msg, config)
     if msgtype == COLORADAR_CUBE_TYPE:
@@ -541,7 +279,11 @@ def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tol
     scans: list[tuple[int, np.ndarray, str]] = []
     for conn, _, raw in reader.messages(connections=by_topic[lidar_topic]):
         msg = reader.deserialize(raw, conn.msgtype)
-        scans.append((_stamp_ns(msg), points_from_pointcloud2(msg), str(msg.header.frame_id)))
+        try:
+            points = lidar_xyz_from_cloud_msg(msg)
+        except MessageFormatError as exc:
+            raise BagError(f"bag {name}: lidar message on {lidar_topic!r}: {exc}") from None
+        scans.append((_stamp_ns(msg), points, str(msg.header.frame_id)))
     scans.sort(key=lambda s: s[0])
     stamps = [s[0] for s in scans]
     tol_ns = int(round(tolerance_s * 1e9))

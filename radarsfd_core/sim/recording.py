@@ -1,7 +1,7 @@
 """Whole simulated recordings: scene + trajectory -> per-frame radar cube and lidar scan -> bag.
 
 Sits on top of :mod:`.scenes`, :mod:`.trajectory`, :mod:`.radar`, :mod:`.lidar` and
-:mod:`radarsfd_core.io.bags`. One ``seed`` drives everything (scene layout, trajectory,
+:mod:`radarsfd_core.io.bag_writer`. One ``seed`` drives everything (scene layout, trajectory,
 speckle, noise, lidar errors), so the same arguments always give the same frames.
 """
 
@@ -13,7 +13,7 @@ from typing import Iterator, NamedTuple
 
 import numpy as np
 
-from radarsfd_core.io.bags import Mount, SimBagWriter, Storage, default_mounts
+from radarsfd_core.io.bag_writer import Mount, SimBagWriter, Storage, default_mounts
 from radarsfd_core.radar.config import RadarConfig, default_radar_config
 from radarsfd_core.sim.lidar import LidarParams, simulate_scan
 from radarsfd_core.sim.radar import RadarSimParams, RadarSimulator

@@ -8,10 +8,12 @@ import json
 import numpy as np
 import pytest
 
-from radarsfd_core.io.bags import iter_radar_lidar_pairs
+from radarsfd_core.cli import main as radarsfd_main
 from radarsfd_core.errors import BagError
+from radarsfd_core.eval.replay import crop_lidar_radarhd, lidar_polar_image
 from radarsfd_core.frame_processing import FrameProcessor
-from radarsfd_core.eval.replay import OUTPUT_TOPICS, crop_lidar_radarhd, lidar_polar_image
+from radarsfd_core.io.bag_writer import NODE_OUTPUT_TOPICS
+from radarsfd_core.io.bags import iter_radar_lidar_pairs
 from radarsfd_ros import bag_replay, demo
 
 THRESHOLD = 0.1
@@ -28,8 +30,10 @@ def test_crop_lidar_the_radarhd_way():
 
 def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_dir, tmp_path, capsys):
     out, out_bag = tmp_path / "replay", tmp_path / "out_bag"
+    # the ros2 run executable: the same library call as `radarsfd bag-replay`, ROS arguments dropped
     rc = bag_replay.main([str(sim_bag), "--out", str(out), "--write-bag", str(out_bag), "--model", str(tiny_model_dir),
-                          "--threshold", str(THRESHOLD), "--torch-threads", "1", "--no-progress"])
+                          "--threshold", str(THRESHOLD), "--torch-threads", "1", "--no-progress",
+                          "--ros-args", "-p", "use_sim_time:=true"])
     assert rc == 0
     printed = capsys.readouterr().out
     assert "radarsfd" in printed and "cfar" in printed and "radar_input" in printed and "latency" in printed
@@ -55,35 +59,49 @@ def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_di
     local = FrameProcessor(tiny_model_dir, point_threshold=THRESHOLD)
     with AnyReader([out_bag]) as reader:
         topics = {c.topic: c for c in reader.connections}
-        assert set(topics) == set(OUTPUT_TOPICS.values())
+        assert set(topics) == set(NODE_OUTPUT_TOPICS.values())
         assert {c.msgtype for c in reader.connections} == {
             "sensor_msgs/msg/PointCloud2", "nav_msgs/msg/OccupancyGrid", "sensor_msgs/msg/Image"}
+        latched = [q.durability.name for q in topics["/radarsfd/occupancy"].ext.offered_qos_profiles]
         clouds = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([topics["/radarsfd/points"]])]
         grids = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([topics["/radarsfd/occupancy"]])]
-        bev_count = sum(1 for _ in reader.messages([topics["/radarsfd/bev"]]))
-    assert len(clouds) == len(grids) == bev_count == len(pairs)
-    for cloud, grid, pair in zip(clouds, grids, pairs):
+        bevs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([topics["/radarsfd/bev"]])]
+    assert latched == ["TRANSIENT_LOCAL"]
+    assert len(clouds) == len(grids) == len(bevs) == len(pairs)
+    # decoded per the ROS message spec, independently of radarsfd_core.io.messages
+    for cloud, grid, bev, pair in zip(clouds, grids, bevs, pairs):
         stamp = cloud.header.stamp.sec * 10**9 + cloud.header.stamp.nanosec
         assert stamp == pair.stamp_ns and cloud.header.frame_id == pair.radar_frame_id == grid.header.frame_id
+        assert [(f.name, f.offset, f.datatype, f.count) for f in cloud.fields] == [
+            ("x", 0, 7, 1), ("y", 4, 7, 1), ("z", 8, 7, 1), ("intensity", 12, 7, 1)]
+        assert (cloud.height, cloud.point_step, cloud.row_step, cloud.is_bigendian) == (1, 16, 16 * cloud.width, False)
         rec = np.frombuffer(cloud.data.tobytes(), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("i", "<f4")])
         expected = local.process_adc(pair.cube)
         np.testing.assert_array_equal(np.stack([rec["x"], rec["y"], rec["z"]], 1), expected.points)
+        np.testing.assert_array_equal(rec["i"], expected.intensity)
+        assert (grid.info.width, grid.info.height) == expected.occupancy.data.shape[::-1]
+        assert grid.info.resolution == pytest.approx(expected.occupancy.resolution_m)
+        assert (grid.info.origin.position.x, grid.info.origin.position.y) == pytest.approx(expected.occupancy.origin_xy)
+        assert grid.info.origin.orientation.w == 1.0
         np.testing.assert_array_equal(grid.data.reshape(grid.info.height, grid.info.width), expected.occupancy.data)
+        assert (bev.encoding, bev.height, bev.width, bev.step, bev.is_bigendian) == ("32FC1", 256, 512, 2048, 0)
+        np.testing.assert_array_equal(np.frombuffer(bev.data.tobytes(), "<f4").reshape(256, 512), expected.bev)
 
 
 def test_bag_replay_frame_range_and_errors(sim_bag, tiny_model_dir, tmp_path, capsys):
     out = tmp_path / "range"
-    assert bag_replay.main([str(sim_bag), "--out", str(out), "--model", str(tiny_model_dir), "--start", "1",
-                            "--stop", "3", "--grid-frames", "0", "--no-progress"]) == 0
+    assert radarsfd_main(["bag-replay", str(sim_bag), "--out", str(out), "--model", str(tiny_model_dir), "--start", "1",
+                          "--stop", "3", "--grid-frames", "0", "--no-progress"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == 2 and metrics["frames_skipped"] == 2 and not (out / "frames.png").exists()
     capsys.readouterr()
 
-    assert bag_replay.main([str(tmp_path / "missing"), "--out", str(out), "--model", str(tiny_model_dir)]) == 2
-    assert "no such file" in capsys.readouterr().err
-    assert bag_replay.main([str(sim_bag), "--out", str(out), "--model", str(tmp_path)]) == 2
+    replay = ["bag-replay", str(sim_bag), "--out", str(out)]
+    assert radarsfd_main(["bag-replay", str(tmp_path / "missing"), "--out", str(out), "--model", str(tiny_model_dir)]) == 2
+    assert "radarsfd bag-replay: error: " in (err := capsys.readouterr().err) and "no such file" in err
+    assert radarsfd_main([*replay, "--model", str(tmp_path)]) == 2
     assert "pipeline_config.json" in capsys.readouterr().err
-    assert bag_replay.main([str(sim_bag), "--out", str(out), "--model", str(tiny_model_dir), "--radar-topic", "/nope"]) == 2
+    assert radarsfd_main([*replay, "--model", str(tiny_model_dir), "--radar-topic", "/nope"]) == 2
     assert "/nope" in capsys.readouterr().err
     with pytest.raises(BagError, match="exists already"):
         from radarsfd_core.eval.replay import replay_bag

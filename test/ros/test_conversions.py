@@ -20,9 +20,9 @@ from radarsfd_ros.conversions import (
     image_from_bev,
     image_from_cube,
     occupancy_grid_from_array,
-    points_from_pointcloud2,
     pointcloud2_from_points,
 )
+from radarsfd_core.io.messages import xyzi_from_cloud_msg
 from ros_testing import read_cloud
 
 
@@ -105,11 +105,11 @@ def test_pointcloud2_layout_read_independently():
     cols = read_cloud(msg)
     np.testing.assert_array_equal(np.stack([cols["x"], cols["y"], cols["z"]], 1), pts)
     np.testing.assert_array_equal(cols["intensity"], inten)
-    xyz, i = points_from_pointcloud2(msg)
+    xyz, i = xyzi_from_cloud_msg(msg)  # the core's reader works on rclpy messages too
     np.testing.assert_array_equal(xyz, pts)
     np.testing.assert_array_equal(i, inten)
     empty = pointcloud2_from_points(np.zeros((0, 3)), None, _header())
-    assert empty.width == 0 and points_from_pointcloud2(empty)[0].shape == (0, 3)
+    assert empty.width == 0 and xyzi_from_cloud_msg(empty)[0].shape == (0, 3)
 
 
 def test_pointcloud2_rejects():
@@ -121,8 +121,8 @@ def test_pointcloud2_rejects():
         pointcloud2_from_points(np.full((1, 3), np.nan))
     msg = pointcloud2_from_points(np.zeros((2, 3)))
     msg.point_step = 20
-    with pytest.raises(ValueError, match="point_step"):
-        points_from_pointcloud2(msg)
+    with pytest.raises(ValueError, match=r"row_step 32 < width x point_step \(2 x 20\)"):
+        xyzi_from_cloud_msg(msg)
 
 
 def test_occupancy_grid_axes_and_origin():

@@ -1,27 +1,67 @@
-"""Bags: round trips (mcap, sqlite3), pairing, foreign raw-ADC types, ROS 1, and every BagError."""
+"""Bags: round trips (mcap, sqlite3), pairing, foreign raw-ADC types, ROS 1, and every BagError.
 
-from pathlib import Path
+Written messages are checked against an independent decoder: rosbags' CDR deserialiser and the
+ROS field layouts written out here (``struct`` / numpy on the raw bytes), never the library's own
+packing helpers. Input bags for the reader tests are built here the same way.
+"""
+
+import struct
 
 import numpy as np
 import pytest
 
 from radarsfd_core import cli
+from radarsfd_core.errors import BagError
+from radarsfd_core.io.bag_writer import SimBagWriter
 from radarsfd_core.io.bags import (
     COLORADAR_CUBE_MSG,
     COLORADAR_CUBE_TYPE,
     XWR_RADAR_FRAME_FULL_MSG,
     XWR_RADAR_FRAME_FULL_TYPE,
-    SimBagWriter,
     bag_typestore,
-    image_message,
     iter_radar_lidar_pairs,
-    pointcloud2_message,
 )
-from radarsfd_core.errors import BagError
 from radarsfd_core.radar.config import default_radar_config
 
 CFG = default_radar_config()
 STAMP0 = 1_700_000_000_000_000_000
+#: sensor_msgs/PointField of the clouds we write: (name, offset, datatype FLOAT32 = 7, count)
+XYZI_SPEC = [("x", 0, 7, 1), ("y", 4, 7, 1), ("z", 8, 7, 1), ("intensity", 12, 7, 1)]
+
+
+def _header(store, stamp, frame_id):
+    t = store.types
+    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=stamp // 10**9, nanosec=stamp % 10**9),
+                                    frame_id=frame_id)
+
+
+def image_message(store, cube, stamp, frame_id):
+    """A 16SC2 carrier Image built by hand: row = chirp * num_rx + rx, (I, Q) little-endian int16."""
+    chirps, rx, samples = cube.shape
+    iq = np.stack([cube.real, cube.imag], axis=-1).astype("<i2")  # [chirp, rx, sample, 2]
+    return store.types["sensor_msgs/msg/Image"](
+        header=_header(store, stamp, frame_id), height=chirps * rx, width=samples, encoding="16SC2",
+        is_bigendian=0, step=samples * 4, data=np.frombuffer(iq.tobytes(), np.uint8))
+
+
+def pointcloud2_message(store, pts, inten, stamp, frame_id):
+    """An x, y, z, intensity float32 cloud packed with ``struct``."""
+    t = store.types
+    data = b"".join(struct.pack("<ffff", *p, i) for p, i in zip(pts.tolist(), inten.tolist()))
+    return t["sensor_msgs/msg/PointCloud2"](
+        header=_header(store, stamp, frame_id), height=1, width=len(pts),
+        fields=[t["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=c) for n, o, d, c in XYZI_SPEC],
+        is_bigendian=False, point_step=16, row_step=16 * len(pts), data=np.frombuffer(data, np.uint8), is_dense=True)
+
+
+def decode_xyzi_cloud(msg):
+    """The written cloud read per the ROS spec: fields as XYZI_SPEC, 16-byte little-endian points."""
+    assert [(f.name, f.offset, f.datatype, f.count) for f in msg.fields] == XYZI_SPEC
+    assert (msg.height, msg.point_step, msg.row_step, msg.is_bigendian) == (1, 16, 16 * msg.width, False)
+    rows = list(struct.iter_unpack("<ffff", bytes(msg.data)))
+    assert len(rows) == msg.width
+    arr = np.array(rows, np.float32).reshape(-1, 4)
+    return arr[:, :3], arr[:, 3]
 
 
 def _frames(n=3, seed=0):
@@ -56,21 +96,28 @@ def test_written_bag_reads_back_bit_identical(tmp_path, storage):
         np.testing.assert_array_equal(pair.cube, cube)
         np.testing.assert_array_equal(pair.lidar_points, pts)
         assert pair.radar_config == CFG and pair.radar_frame_id == "radar" and pair.lidar_frame_id == "lidar"
-    # raw messages are exactly what serialising the intended messages gives
+    # the raw CDR, deserialised by rosbags and decoded here per the ROS message spec
     store = bag_typestore()
     with Reader(bag) as reader:
         topics = {c.topic: c for c in reader.connections}
         assert set(topics) == {"/radar/adc", "/lidar/points", "/tf_static", "/tf", "/odom", "/radar/config"}
-        raws = [raw for _, _, raw in reader.messages(connections=[topics["/radar/adc"]])]
-        clouds = [raw for _, _, raw in reader.messages(connections=[topics["/lidar/points"]])]
-        assert [t for _, t, _ in reader.messages(connections=[topics["/radar/adc"]])] == [f[0] for f in frames]
+        assert [q.durability.name for q in topics["/tf_static"].ext.offered_qos_profiles] == ["TRANSIENT_LOCAL"]
+        radar = [(t, store.deserialize_cdr(raw, "sensor_msgs/msg/Image"))
+                 for _, t, raw in reader.messages(connections=[topics["/radar/adc"]])]
+        clouds = [store.deserialize_cdr(raw, "sensor_msgs/msg/PointCloud2")
+                  for _, _, raw in reader.messages(connections=[topics["/lidar/points"]])]
         statics = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages(connections=[topics["/tf_static"]])]
-    for raw, raw_c, (stamp, cube, pts, inten) in zip(raws, clouds, frames):
-        assert bytes(raw) == bytes(store.serialize_cdr(image_message(store, cube, stamp, "radar"), "sensor_msgs/msg/Image"))
-        expected = pointcloud2_message(store, pts, inten, stamp, "lidar")
-        assert bytes(raw_c) == bytes(store.serialize_cdr(expected, "sensor_msgs/msg/PointCloud2"))
-        msg = store.deserialize_cdr(raw, "sensor_msgs/msg/Image")
-        assert (msg.height, msg.width, msg.step, msg.encoding) == (CFG.num_chirps * CFG.num_rx, 512, 2048, "16SC2")
+    assert [t for t, _ in radar] == [f[0] for f in frames]
+    for (_, img), cloud, (stamp, cube, pts, inten) in zip(radar, clouds, frames):
+        assert (img.height, img.width, img.step, img.encoding, img.is_bigendian) == (CFG.num_chirps * CFG.num_rx, 512, 2048, "16SC2", 0)
+        assert (img.header.stamp.sec, img.header.stamp.nanosec, img.header.frame_id) == (stamp // 10**9, stamp % 10**9, "radar")
+        iq = np.frombuffer(bytes(img.data), "<i2").reshape(CFG.num_chirps, CFG.num_rx, 512, 2)
+        np.testing.assert_array_equal(iq[..., 0], cube.real)
+        np.testing.assert_array_equal(iq[..., 1], cube.imag)
+        xyz, got_inten = decode_xyzi_cloud(cloud)
+        assert cloud.header.frame_id == "lidar" and cloud.is_dense
+        np.testing.assert_array_equal(xyz, pts)
+        np.testing.assert_array_equal(got_inten, inten)
     assert len(statics) == 1 and [t.child_frame_id for t in statics[0].transforms] == ["radar", "lidar"]
 
 
@@ -222,3 +269,48 @@ def test_simulate_command_writes_a_readable_bag(tmp_path, capsys):
     for a, b in zip(pairs, iter_radar_lidar_pairs(again)):
         np.testing.assert_array_equal(a.cube, b.cube)
         np.testing.assert_array_equal(a.lidar_points, b.lidar_points)
+
+
+def test_reader_takes_any_lidar_cloud_layout(tmp_path):
+    """An organised, big-endian, padded cloud with extra fields (as lidar drivers publish): xyz read, NaN dropped."""
+    from rosbags.rosbag2 import Writer
+
+    store = bag_typestore()
+    t = store.types
+    stamp, cube, _, _ = _frames(1)[0]
+    pts = np.array([[1.0, 2.0, 0.1], [np.nan, np.nan, np.nan], [3.0, -4.0, 0.2], [5.0, 0.5, -0.1]], np.float32)
+    # per point, big-endian: ring uint16 @0, pad, x float64 @8, y float32 @16, z float32 @20, 4 pad bytes: 28 -> step 28
+    point = struct.Struct(">H6xdff4x")
+    rows = [b"".join(point.pack(7, *p) for p in pts[r * 2:(r + 1) * 2].tolist()) + b"\0" * 8 for r in range(2)]
+    spec = [("ring", 0, 4, 1), ("x", 8, 8, 1), ("y", 16, 7, 1), ("z", 20, 7, 1)]
+    cloud = t["sensor_msgs/msg/PointCloud2"](
+        header=_header(store, stamp, "os"), height=2, width=2,
+        fields=[t["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=c) for n, o, d, c in spec],
+        is_bigendian=True, point_step=point.size, row_step=2 * point.size + 8,
+        data=np.frombuffer(b"".join(rows), np.uint8), is_dense=False)
+    path = tmp_path / "organised"
+    with Writer(path, version=9) as w:
+        cr = w.add_connection("/radar/adc", "sensor_msgs/msg/Image", typestore=store)
+        cl = w.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
+        w.write(cr, stamp, store.serialize_cdr(image_message(store, cube, stamp, "radar"), "sensor_msgs/msg/Image"))
+        w.write(cl, stamp, store.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
+    (pair,) = iter_radar_lidar_pairs(path, config=CFG)
+    np.testing.assert_array_equal(pair.lidar_points, pts[[0, 2, 3]])
+    assert pair.lidar_points.dtype == np.float32
+
+
+def test_reader_names_a_broken_lidar_cloud(tmp_path):
+    from rosbags.rosbag2 import Writer
+
+    store = bag_typestore()
+    stamp, cube, pts, inten = _frames(1)[0]
+    cloud = pointcloud2_message(store, pts, inten, stamp, "lidar")
+    cloud.fields = [f for f in cloud.fields if f.name != "z"]
+    path = tmp_path / "noz"
+    with Writer(path, version=9) as w:
+        cr = w.add_connection("/radar/adc", "sensor_msgs/msg/Image", typestore=store)
+        cl = w.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
+        w.write(cr, stamp, store.serialize_cdr(image_message(store, cube, stamp, "radar"), "sensor_msgs/msg/Image"))
+        w.write(cl, stamp, store.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
+    with pytest.raises(BagError, match=r"lidar message on '/lidar/points': PointCloud2: missing field\(s\) \['z'\]"):
+        list(iter_radar_lidar_pairs(path, config=CFG))
