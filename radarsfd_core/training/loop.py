@@ -1,4 +1,5 @@
-"""Loop machinery shared by both trainers: device / autocast, DDP, stop signals, EMA, CSV log."""
+"""Loop parts the trainer skeleton (:mod:`.trainer`) is made of: device / autocast, DDP ranks, stop
+signals, resumable data order, EMA, learning-rate warm-up, CSV log."""
 
 from __future__ import annotations
 
@@ -15,12 +16,13 @@ from typing import Any, Iterable
 
 import torch
 import torch.distributed as dist
+from torch.utils.data import DistributedSampler
 
 from radarsfd_core.errors import ConfigError
 
 __all__ = [
-    "CsvLog", "Dist", "Ema", "StopFlag", "autocast_for", "lr_factor", "optimizer_step", "resolve_device", "set_warmup_lr",
-    "setup_distributed", "start_run", "stop_all", "training_batches",
+    "CsvLog", "Ranks", "Ema", "ResumableSampler", "StopFlag", "autocast_for", "lr_factor", "resolve_device",
+    "setup_distributed", "stop_all", "training_batches",
 ]
 
 log = logging.getLogger("radarsfd.train")
@@ -46,7 +48,9 @@ def autocast_for(device: torch.device, mode: str):
 
 
 @dataclass
-class Dist:
+class Ranks:
+    """This process's place in a DDP run (rank 0 of 1 without torchrun); rank 0 alone writes files."""
+
     rank: int = 0
     world_size: int = 1
 
@@ -59,7 +63,7 @@ class Dist:
         return dist.is_available() and dist.is_initialized()
 
 
-def setup_distributed() -> Dist:
+def setup_distributed() -> Ranks:
     """Join the torchrun process group when ``WORLD_SIZE`` > 1 (nccl on CUDA, gloo on CPU)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and dist.is_available() and not dist.is_initialized():
@@ -68,8 +72,8 @@ def setup_distributed() -> Dist:
             torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", 0)))
         dist.init_process_group(backend)
     if dist.is_available() and dist.is_initialized():
-        return Dist(dist.get_rank(), dist.get_world_size())
-    return Dist()
+        return Ranks(dist.get_rank(), dist.get_world_size())
+    return Ranks()
 
 
 class StopFlag:
@@ -116,35 +120,62 @@ class StopFlag:
         return False
 
 
-def stop_all(stop: "StopFlag", d: Dist, device: torch.device) -> bool:
+def stop_all(stop: "StopFlag", ranks: Ranks, device: torch.device) -> bool:
     """``stop()``, agreed across DDP ranks (any rank stopping stops all, so no rank waits in all-reduce)."""
     flag = stop()
-    if d.enabled:
-        t = torch.tensor([1.0 if flag else 0.0], device=device)
-        dist.all_reduce(t, op=dist.ReduceOp.MAX)
-        if t.item() > 0 and not stop.requested:
+    if ranks.enabled:
+        votes = torch.tensor([1.0 if flag else 0.0], device=device)
+        dist.all_reduce(votes, op=dist.ReduceOp.MAX)
+        if votes.item() > 0 and not stop.requested:
             stop.requested = "peer"
-        flag = bool(t.item() > 0)
+        flag = bool(votes.item() > 0)
     return flag
 
 
-def training_batches(loader, sampler, start_step: int, max_steps: int, stop: "StopFlag", d: Dist,
-                     device: torch.device):
+class ResumableSampler(DistributedSampler):
+    """This rank's share of a per-epoch shuffle seeded by (seed, epoch), able to start mid-epoch.
+
+    Which pairs step ``n`` trains on is a function of ``n`` alone, so a resumed run sees exactly the
+    batches the uninterrupted run would have (the skipped ones are never loaded). One process is
+    the ``world_size = 1`` case.
+    """
+
+    def __init__(self, dataset, batch_size: int, seed: int, ranks: Ranks):
+        super().__init__(dataset, num_replicas=ranks.world_size, rank=ranks.rank, shuffle=True, seed=seed)
+        self.batch_size = int(batch_size)
+        self.skip = 0
+
+    @property
+    def batches_per_epoch(self) -> int:
+        return self.num_samples // self.batch_size
+
+    def start_at(self, step: int) -> None:
+        """Position at the epoch and batch of optimiser step ``step``."""
+        epoch, batches_done = divmod(step, max(1, self.batches_per_epoch))
+        self.set_epoch(epoch)
+        self.skip = batches_done * self.batch_size
+
+    def __iter__(self):
+        return iter(list(super().__iter__())[self.skip:])
+
+    def __len__(self) -> int:
+        return self.num_samples - self.skip
+
+
+def training_batches(loader, sampler: ResumableSampler, start_step: int, max_steps: int, stop: "StopFlag",
+                     ranks: Ranks, device: torch.device):
     """Batches for steps ``start_step .. max_steps - 1``, epoch after epoch, until a rank-agreed stop.
 
-    One yielded batch is one optimiser step; a DistributedSampler gets its epoch so shuffles differ.
+    One yielded batch is one optimiser step (the loader drops incomplete batches).
     """
     step = start_step
-    epoch = step // max(1, len(loader))
     while step < max_steps and stop.requested is None:
-        if sampler is not None:
-            sampler.set_epoch(epoch)
+        sampler.start_at(step)
         for batch in loader:
-            if step >= max_steps or stop_all(stop, d, device):
+            if step >= max_steps or stop_all(stop, ranks, device):
                 return
             yield batch
             step += 1
-        epoch += 1
 
 
 class Ema:
@@ -165,9 +196,9 @@ class Ema:
     @torch.no_grad()
     def update(self) -> None:
         self.num_updates += 1
-        d = min(self.decay, (1 + self.num_updates) / (10 + self.num_updates))
+        decay = min(self.decay, (1 + self.num_updates) / (10 + self.num_updates))
         for key, p in self._params():
-            self.shadow[key].lerp_(p.detach().float(), 1.0 - d)
+            self.shadow[key].lerp_(p.detach().float(), 1.0 - decay)
 
     @torch.no_grad()
     def copy_to(self, modules: dict[str, torch.nn.Module]) -> None:
@@ -186,48 +217,6 @@ class Ema:
 def lr_factor(step: int, warmup: int) -> float:
     """Linear warm-up to 1 over ``warmup`` steps, then constant."""
     return 1.0 if warmup <= 0 else min(1.0, (step + 1) / warmup)
-
-
-def start_run(config_path, defaults: dict, overrides: dict | None) -> tuple[dict, "Dist", torch.device, "Path"]:
-    """What both trainers do first: load + merge the config, join DDP, pick the device and threads,
-    seed per rank, create the run directory and (main rank) record the resolved config there."""
-    import json
-    from pathlib import Path
-
-    from radarsfd_core.training.config import deep_merge, load_config
-
-    cfg = load_config(config_path, defaults)
-    if overrides:
-        cfg = deep_merge(cfg, overrides)
-    tc = cfg["training"]
-    d = setup_distributed()
-    device = resolve_device(tc["device"])
-    if tc["threads"] and device.type == "cpu":
-        torch.set_num_threads(int(tc["threads"]))
-    torch.manual_seed(cfg["seed"] + d.rank)
-    run_dir = Path(cfg["run_dir"])
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if d.is_main:
-        (run_dir / "config.json").write_text(json.dumps(cfg, indent=2, default=str))
-    return cfg, d, device, run_dir
-
-
-def set_warmup_lr(opt: torch.optim.Optimizer, base_lr: float, step: int, warmup: int) -> None:
-    """Linear warm-up of every parameter group's learning rate (both trainers)."""
-    for group in opt.param_groups:
-        group["lr"] = base_lr * lr_factor(step, warmup)
-
-
-def optimizer_step(opt: torch.optim.Optimizer, loss: torch.Tensor, params, grad_clip: float | None,
-                   ema: "Ema | None") -> None:
-    """zero_grad -> backward -> optional grad-norm clip -> step -> EMA update: one copy for both trainers."""
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    if grad_clip:
-        torch.nn.utils.clip_grad_norm_(params, grad_clip)
-    opt.step()
-    if ema is not None:
-        ema.update()
 
 
 class CsvLog:

@@ -4,13 +4,14 @@ Per step, for a batch of cached latents z0 = E(lidar) and radar latents c = E(ra
 
 1. timesteps: a share ``one_step_fraction`` of the batch at t = T-1 with x_T = 0 (the
    deterministic single-step input, Garcia et al. 2024; ``mode: regressor`` = the whole batch),
-   the rest t ~ U{0..T-1} with gaussian noise eps;
+   the rest t ~ U{0..T-1} (or uniform over ``training.noisy_timesteps``) with gaussian noise eps;
 2. x_t = sqrt(ab_t) z0 + sqrt(1 - ab_t) eps                              # [B,4,32,64]
 3. f = U-Net([c, x_t], t)  (concat)  or  U-Net(x_t, t, tokens(radar))     # [B,4,32,64]
 4. L_latent = ||f - target||^2, target = eps / v / z0 by prediction type
 5. x-hat_0 from f (no clipping); decode a random latent crop through the frozen decoder
    (gradients flow through it) and add lambda_p * PixelLoss against the lidar crop
-6. AdamW step (warm-up, grad clipping), EMA update.
+6. AdamW step (warm-up, grad clipping), EMA update: the shared :class:`~.trainer.Trainer` loop,
+   which also owns resume, checkpoints, SIGTERM / ``max_minutes`` stops and DDP.
 
 Validation runs the real :class:`RadarSFDPipeline` (EMA weights) on held-out training trajectories,
 sweeps the point threshold, and writes the best pipeline (by CD) to ``RUN_DIR/best/``.
@@ -21,7 +22,6 @@ from __future__ import annotations
 import copy
 import json
 import logging
-import math
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +29,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch.utils.data import DataLoader, DistributedSampler
-from tqdm import tqdm
+from torch.utils.data import Dataset
 
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.losses import PixelLoss, PixelLossConfig
@@ -40,16 +39,13 @@ from radarsfd_core.model.models.conditioning import decode_latent, denoise, enco
 from radarsfd_core.model.models.unet import build_unet
 from radarsfd_core.model.pipelines.radarsfd_pipeline import PipelineConfig, RadarSFDPipeline
 from radarsfd_core.model.schedulers import make_ddim, make_ddpm, predicted_x0, training_target
-from radarsfd_core.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from radarsfd_core.training.config import DENOISER_DEFAULTS
 from radarsfd_core.training.data import BevDataset, LatentPairDataset, make_sources
 from radarsfd_core.training.latent_cache import CacheInterrupted, build_latent_cache
-from radarsfd_core.training.loop import (
-    CsvLog, Ema, StopFlag, autocast_for, optimizer_step, set_warmup_lr, start_run, training_batches,
-)
-from radarsfd_core.training.validation import validate
+from radarsfd_core.training.trainer import Trainer
+from radarsfd_core.training.validation import ValResult, validate
 
-__all__ = ["DenoiserNet", "DenoiserObjective", "build_components", "train_denoiser"]
+__all__ = ["DenoiserNet", "DenoiserObjective", "DenoiserTrainer", "build_components", "train_denoiser"]
 
 log = logging.getLogger("radarsfd.train")
 
@@ -71,41 +67,49 @@ class DenoiserObjective:
     """Steps 1-5 of the module docstring: the training loss of one batch (no optimiser)."""
 
     def __init__(self, cfg: dict[str, Any], ddpm, vae: nn.Module, pixel: PixelLoss | None, autocast,
-                 fmt=torch.contiguous_format):
-        mc, tc = cfg["model"], cfg["training"]
-        self.ddpm, self.vae, self.pixel, self.autocast, self.fmt = ddpm, vae, pixel, autocast, fmt
-        regressor = mc["mode"] == "regressor"
-        self.one_step_fraction = 1.0 if regressor else float(tc["one_step_fraction"])
+                 memory_format=torch.contiguous_format):
+        model_settings, settings = cfg["model"], cfg["training"]
+        self.ddpm, self.vae, self.pixel, self.autocast, self.memory_format = ddpm, vae, pixel, autocast, memory_format
+        self.num_train_timesteps = int(ddpm.config.num_train_timesteps)
+        regressor = model_settings["mode"] == "regressor"
+        self.one_step_fraction = 1.0 if regressor else float(settings["one_step_fraction"])
         self.zero_one_step = regressor or cfg["inference"]["init_noise"] == "zero"
-        self.crop = tc["pixel_crop"]
-        self.mse_weight = float(tc["latent_mse_weight"])
-        visited = tc.get("noisy_timesteps")
-        self.noisy_timesteps = None if visited is None else torch.tensor([int(v) for v in visited])
+        self.crop = settings["pixel_crop"]
+        self.mse_weight = float(settings["latent_mse_weight"])
+        listed = settings.get("noisy_timesteps")
+        self.noisy_timesteps = None if listed is None else torch.tensor([int(v) for v in listed])
         if self.noisy_timesteps is not None and (len(self.noisy_timesteps) == 0 or
                                                  int(self.noisy_timesteps.min()) < 0 or
-                                                 int(self.noisy_timesteps.max()) >= ddpm.config.num_train_timesteps):
-            raise ConfigError(f"training.noisy_timesteps: expected timesteps in 0..{ddpm.config.num_train_timesteps - 1}, "
-                              f"got {visited!r}")
+                                                 int(self.noisy_timesteps.max()) >= self.num_train_timesteps):
+            raise ConfigError(f"training.noisy_timesteps: expected timesteps in 0..{self.num_train_timesteps - 1}, "
+                              f"got {listed!r}")
 
-    def __call__(self, model: nn.Module, z0: torch.Tensor, rz: torch.Tensor | None, radar_bev: torch.Tensor | None,
-                 lidar: torch.Tensor | None, gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
-        ddpm, fmt = self.ddpm, self.fmt
-        b, T, device = z0.shape[0], ddpm.config.num_train_timesteps, z0.device
-        # 1. timesteps and noise: the one-step share sits at t = T-1 with x_T = 0 (or gaussian)
-        n1 = int(round(self.one_step_fraction * b))
+    def draw_timesteps(self, batch_size: int, gen: torch.Generator) -> tuple[torch.Tensor, int]:
+        """(timesteps [B], size of the one-step share): the first ``one_step_fraction`` of the batch at
+        t = T-1, the rest t ~ U{0..T-1}, or uniform over ``training.noisy_timesteps`` when listed."""
+        n_one_step = int(round(self.one_step_fraction * batch_size))
         if self.noisy_timesteps is None:
-            t = torch.randint(0, T, (b,), generator=gen).to(device)
+            t = torch.randint(0, self.num_train_timesteps, (batch_size,), generator=gen)
         else:  # only the timesteps the few-step sampler visits
-            t = self.noisy_timesteps[torch.randint(0, len(self.noisy_timesteps), (b,), generator=gen)].to(device)
-        t[:n1] = T - 1
+            t = self.noisy_timesteps[torch.randint(0, len(self.noisy_timesteps), (batch_size,), generator=gen)]
+        t[:n_one_step] = self.num_train_timesteps - 1
+        return t, n_one_step
+
+    def __call__(self, model: nn.Module, z0: torch.Tensor, radar_z: torch.Tensor | None,
+                 radar_bev: torch.Tensor | None, lidar: torch.Tensor | None,
+                 gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
+        ddpm, memory_format, device = self.ddpm, self.memory_format, z0.device
+        # 1. timesteps and noise: the one-step share sits at t = T-1 with x_T = 0 (or gaussian)
+        t, n_one_step = self.draw_timesteps(z0.shape[0], gen)
+        t = t.to(device)
         noise = torch.randn(z0.shape, generator=gen).to(device)  # [B,4,32,64]
         if self.zero_one_step:
-            noise[:n1] = 0.0
+            noise[:n_one_step] = 0.0
         # 2. forward diffusion
         x_t = ddpm.add_noise(z0, noise, t)  # [B,4,32,64]
         # 3. denoiser
         with self.autocast():
-            out = model(x_t.contiguous(memory_format=fmt), t, rz, radar_bev)
+            out = model(x_t.contiguous(memory_format=memory_format), t, radar_z, radar_bev)
         out = out.float()  # [B,4,32,64]
         # 4. latent loss
         mse = F.mse_loss(out, training_target(ddpm, z0, noise, t))
@@ -123,213 +127,170 @@ class DenoiserObjective:
             else:
                 h, w, top, left = x0.shape[2], x0.shape[3], 0, 0
             with self.autocast():
-                img = decode_latent(self.vae, x0[:, :, top:top + h, left:left + w].contiguous(memory_format=fmt))
-            tgt = lidar[..., 8 * top:8 * (top + h), 8 * left:8 * (left + w)].to(device)  # [B,1,8h,8w]
-            p_loss, terms = self.pixel(img, tgt)
-            loss = loss + p_loss
-            logs.update(terms, pixel=float(p_loss.detach()))
+                image = decode_latent(self.vae, x0[:, :, top:top + h, left:left + w].contiguous(memory_format=memory_format))
+            target = lidar[..., 8 * top:8 * (top + h), 8 * left:8 * (left + w)].to(device)  # [B,1,8h,8w]
+            pixel_loss, terms = self.pixel(image, target)
+            loss = loss + pixel_loss
+            logs.update(terms, pixel=float(pixel_loss.detach()))
         logs["loss"] = float(loss.detach())
         return loss, logs
 
 
-def load_frozen_vae(ac: dict[str, Any]) -> nn.Module:
+def load_frozen_vae(autoencoder_settings: dict[str, Any]) -> nn.Module:
     """``path`` when it exists; else a RANDOM ``preset`` (loud warning) when one is named; else an error."""
-    path = ac.get("path")
-    if path and (Path(path).is_dir() or not ac.get("preset")):
+    path, preset = autoencoder_settings.get("path"), autoencoder_settings.get("preset")
+    if path and (Path(path).is_dir() or not preset):
         return load_autoencoder(path)
-    if ac.get("preset"):
+    if preset:
         log.warning("autoencoder: %s, RANDOM %r autoencoder (smoke tests / recipe checks only)",
-                    f"no local dir {path}" if path else "no path", ac["preset"])
+                    f"no local dir {path}" if path else "no path", preset)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(0)
-            return freeze_module(build_autoencoder(ac["preset"]))
+            return freeze_module(build_autoencoder(preset))
     raise ConfigError("autoencoder.path: required (a dir from `radarsfd train-autoencoder` or a TAESD dir)")
 
 
 def build_components(cfg: dict[str, Any]) -> dict[str, Any]:
     """vae (frozen), unet, cond_encoder (or None), ddpm, ddim from a full config."""
-    mc = cfg["model"]
-    if mc["mode"] not in ("diffusion", "regressor"):
-        raise ConfigError(f"model.mode: expected 'diffusion' or 'regressor', got {mc['mode']!r}")
+    model_settings = cfg["model"]
+    if model_settings["mode"] not in ("diffusion", "regressor"):
+        raise ConfigError(f"model.mode: expected 'diffusion' or 'regressor', got {model_settings['mode']!r}")
     vae = load_frozen_vae(cfg["autoencoder"])
-    uc = mc["unet"]
-    unet = build_unet(uc["preset"], mc["conditioning"], uc["init"], uc["pretrained_path"], cfg["seed"],
-                      **uc.get("overrides", {}))
-    cond = None
-    if mc["conditioning"] == "cross_attn":
+    unet_settings = model_settings["unet"]
+    unet = build_unet(unet_settings["preset"], model_settings["conditioning"], unet_settings["init"],
+                      unet_settings["pretrained_path"], cfg["seed"], **unet_settings.get("overrides", {}))
+    cond_encoder = None
+    if model_settings["conditioning"] == "cross_attn":
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg["seed"] + 1)
-            cond = RadarTokenEncoder(token_dim=unet.config.cross_attention_dim, **mc["cond_encoder"])
-    return dict(vae=vae, unet=unet, cond_encoder=cond, ddpm=make_ddpm(cfg["schedule"]), ddim=make_ddim(cfg["schedule"]))
+            cond_encoder = RadarTokenEncoder(token_dim=unet.config.cross_attention_dim, **model_settings["cond_encoder"])
+    return dict(vae=vae, unet=unet, cond_encoder=cond_encoder, ddpm=make_ddpm(cfg["schedule"]),
+                ddim=make_ddim(cfg["schedule"]))
 
 
 def pipeline_config(cfg: dict[str, Any], ddim, threshold: float = 0.5, info: dict | None = None) -> PipelineConfig:
-    mc, ic = cfg["model"], cfg["inference"]
+    """The inference settings a trained denoiser ships with (regressors: one step from zero)."""
+    model_settings, inference = cfg["model"], cfg["inference"]
+    regressor = model_settings["mode"] == "regressor"
     return PipelineConfig(
-        conditioning=mc["conditioning"], alignment=mc["alignment"], mode=mc["mode"],
-        num_inference_steps=1 if mc["mode"] == "regressor" else int(ic["num_inference_steps"]),
-        ensemble_size=int(ic["ensemble_size"]), init_noise="zero" if mc["mode"] == "regressor" else ic["init_noise"],
+        conditioning=model_settings["conditioning"], alignment=model_settings["alignment"], mode=model_settings["mode"],
+        num_inference_steps=1 if regressor else int(inference["num_inference_steps"]),
+        ensemble_size=int(inference["ensemble_size"]), init_noise="zero" if regressor else inference["init_noise"],
         point_threshold=float(threshold), prediction_type=ddim.config.prediction_type,
         info=dict(info or {}, lidar_target=cfg["data"]["lidar_target"], config=cfg.get("_config_path")),
     )
 
 
+class DenoiserTrainer(Trainer):
+    """The latent denoiser on :class:`Trainer`: latent cache, U-Net (+ token encoder), pipeline validation."""
+
+    defaults = DENOISER_DEFAULTS
+    progress_label = "denoiser"
+    progress_fields = ("loss", "latent_mse", "pixel")
+
+    def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
+                 overrides: dict[str, Any] | None = None, build_cache_only: bool = False):
+        super().__init__(config_path, resume, progress, overrides)
+        self.build_cache_only = build_cache_only
+        self.train_pairs, self.val_pairs = make_sources(self.config["data"])
+        components = build_components(self.config)
+        self.vae: nn.Module = components["vae"].to(self.device, memory_format=self.memory_format)
+        self.unet: nn.Module = components["unet"]
+        self.cond_encoder: nn.Module | None = components["cond_encoder"]
+        self.ddim = components["ddim"]
+        self.amp_dtype = None if self.settings["autocast"] == "none" else torch.bfloat16
+        pixel_settings = PixelLossConfig.from_dict(self.config["pixel_loss"])
+        pixel_loss = PixelLoss(pixel_settings).to(self.device) if pixel_settings.active else None
+        self.objective = DenoiserObjective(self.config, components["ddpm"], self.vae, pixel_loss, self.autocast,
+                                           self.memory_format)
+        self.needs_images = pixel_loss is not None or self.cond_encoder is not None
+        self.latent_cache: dict[str, Any] | None = None
+
+    def prepare(self) -> bool:
+        """Build (or finish) the latent cache: rank 0 encodes, the other ranks wait and open it."""
+        cache_settings = self.config["latent_cache"]
+        if cache_settings["enabled"]:
+            root = Path(cache_settings["dir"]) if cache_settings["dir"] else self.run_dir / "latent_cache"
+            build = lambda should_stop, progress: build_latent_cache(  # noqa: E731
+                self.vae, self.train_pairs, root, self.config["model"]["alignment"], self.config["data"]["lidar_target"],
+                cache_settings["batch_size"], self.device, self.amp_dtype, progress, should_stop=should_stop)
+            if self.ranks.is_main:
+                try:
+                    self.latent_cache = build(self.stop, self.show_progress)
+                except CacheInterrupted as err:
+                    log.warning("%s", err)
+                    self.summary.update(stopped_by=self.stop.requested, latent_cache="incomplete")
+                    return False
+            if self.ranks.enabled:
+                torch.distributed.barrier()
+                if not self.ranks.is_main:
+                    self.latent_cache = build(None, False)
+            self.summary["latent_cache"] = str(self.latent_cache["dir"])
+        return not self.build_cache_only
+
+    def build_model(self) -> tuple[dict[str, nn.Module], nn.Module]:
+        self.unet.to(self.device, memory_format=self.memory_format).train()
+        trainable = {"unet": self.unet}
+        if self.cond_encoder is not None:
+            trainable["cond_encoder"] = self.cond_encoder.to(self.device).train()
+        return trainable, DenoiserNet(self.unet, self.cond_encoder)
+
+    def build_dataset(self) -> Dataset:
+        lidar_target = self.config["data"]["lidar_target"]
+        if self.latent_cache is not None:
+            return LatentPairDataset(self.train_pairs, self.latent_cache["radar_z"], self.latent_cache["lidar_z"],
+                                     lidar_target, self.needs_images)
+        return BevDataset(self.train_pairs, lidar_target)
+
+    def training_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator):
+        """Latents of the batch (cached, or encoded now by the frozen autoencoder), then the objective."""
+        concat = self.config["model"]["conditioning"] == "concat"
+        radar_bev = batch["radar"].to(self.device) if "radar" in batch else None
+        if self.latent_cache is not None:
+            lidar_z = batch["lidar_z"].to(self.device)  # [B,4,32,64]
+            radar_z = batch["radar_z"].to(self.device) if concat else None
+        else:
+            with torch.no_grad(), self.autocast():
+                lidar_z = encode_latent(self.vae, batch["lidar"].to(self.device).contiguous(memory_format=self.memory_format)).float()
+                radar_z = (radar_latent(self.vae, radar_bev.contiguous(memory_format=self.memory_format),
+                                        self.config["model"]["alignment"]).float() if concat else None)
+        return self.objective(self.model, lidar_z, radar_z, radar_bev, batch.get("lidar"), generator)
+
+    def ema_pipeline(self) -> RadarSFDPipeline:
+        """The inference pipeline with the EMA weights (copies; training continues on the originals)."""
+        modules = self.ema_copies()
+        return RadarSFDPipeline(self.vae, modules["unet"], copy.deepcopy(self.ddim), pipeline_config(self.config, self.ddim),
+                                modules.get("cond_encoder"), device=self.device,
+                                dtype="bfloat16" if self.amp_dtype else "float32",
+                                channels_last=self.settings["channels_last"])
+
+    def run_validation(self) -> tuple[ValResult, RadarSFDPipeline]:
+        pipeline = self.ema_pipeline()
+        steps = self.config["inference"]["num_inference_steps"]
+        result = validate(lambda radar: np.atleast_3d(pipeline(radar, steps=steps, samples=1, seed=0).bev).reshape(-1, 256, 512),
+                          self.val_pairs, self.config["validation"]["thresholds"], self.config["validation"]["batch_size"])
+        return result, pipeline
+
+    def save_best(self, pipeline: RadarSFDPipeline, result: ValResult) -> None:
+        scores = {k: v for k, v in result.items() if k != "per_threshold"}
+        pipeline.config.point_threshold = float(result["threshold"])
+        pipeline.config.info.update(step=self.step, val=scores)
+        pipeline.save_pretrained(self.run_dir / "best")
+
+    def save_final(self) -> None:
+        """``RUN_DIR/final``: the EMA pipeline at the last step with the best validated threshold."""
+        final = self.ema_pipeline()
+        final.config.info.update(step=self.step)
+        best_config = self.run_dir / "best" / "pipeline_config.json"
+        if best_config.is_file():
+            best = json.loads(best_config.read_text())
+            final.config.point_threshold = best["point_threshold"]
+            self.summary["best_val"] = best["info"].get("val")
+        final.save_pretrained(self.run_dir / "final")
+        self.summary["final"] = str(self.run_dir / "final")
+
+
 def train_denoiser(config_path: str | Path, resume: bool = False, progress: bool = True,
                    overrides: dict[str, Any] | None = None, build_cache_only: bool = False) -> dict[str, Any]:
     """Run (or resume) denoiser training; returns a summary (best validation scores, paths)."""
-    cfg, d, device, run_dir = start_run(config_path, DENOISER_DEFAULTS, overrides)
-    tc, dc, mc = cfg["training"], cfg["data"], cfg["model"]
-    train_src, val_src = make_sources(dc)
-    comps = build_components(cfg)
-    fmt = torch.channels_last if tc["channels_last"] else torch.contiguous_format
-    vae, unet, cond, ddpm, ddim = (comps[k] for k in ("vae", "unet", "cond_encoder", "ddpm", "ddim"))
-    vae.to(device, memory_format=fmt)
-    autocast = autocast_for(device, tc["autocast"])
-    amp_dtype = None if tc["autocast"] == "none" else torch.bfloat16
-    summary: dict[str, Any] = {"run_dir": str(run_dir)}
-
-    with StopFlag(tc["max_minutes"]) as stop:
-        # -- latent cache (rank 0 builds, the others wait)
-        cache = None
-        lc = cfg["latent_cache"]
-        cache_root = Path(lc["dir"]) if lc["dir"] else run_dir / "latent_cache"
-        if lc["enabled"]:
-            if d.is_main:
-                try:
-                    cache = build_latent_cache(vae, train_src, cache_root, mc["alignment"], dc["lidar_target"],
-                                               lc["batch_size"], device, amp_dtype, progress, should_stop=stop)
-                except CacheInterrupted as err:
-                    log.warning("%s", err)
-                    return dict(summary, stopped_by=stop.requested, latent_cache="incomplete")
-            if d.enabled:
-                torch.distributed.barrier()
-                if not d.is_main:
-                    cache = build_latent_cache(vae, train_src, cache_root, mc["alignment"], dc["lidar_target"],
-                                               lc["batch_size"], device, amp_dtype, False)
-            summary["latent_cache"] = str(cache["dir"])
-        if build_cache_only:
-            return summary
-
-        unet.to(device, memory_format=fmt).train()
-        if cond is not None:
-            cond.to(device).train()
-        trainable = {"unet": unet} | ({"cond_encoder": cond} if cond is not None else {})
-        net = DenoiserNet(unet, cond)
-        model: nn.Module = net
-        if d.enabled:
-            model = nn.parallel.DistributedDataParallel(net, device_ids=[device.index] if device.type == "cuda" else None)
-        params = [p for m in trainable.values() for p in m.parameters()]
-        opt = torch.optim.AdamW(params, lr=tc["lr"], weight_decay=tc["weight_decay"], betas=tuple(tc["betas"]))
-        ema = Ema(trainable, tc["ema_decay"]) if tc["ema_decay"] > 0 else None
-        pixel_cfg = PixelLossConfig.from_dict(cfg["pixel_loss"])
-        pixel = PixelLoss(pixel_cfg).to(device) if pixel_cfg.active else None
-
-        step, best_cd, state = 0, math.inf, {}
-        if resume:
-            ck = latest_checkpoint(run_dir)
-            if ck is None:
-                log.warning("--resume: no checkpoint in %s, starting fresh", run_dir)
-            else:
-                state, ema_t = load_checkpoint(ck, trainable, opt)
-                step, best_cd = int(state["step"]), float(state.get("best_cd", math.inf))
-                if ema is not None and ema_t is not None:
-                    ema.load(ema_t, int(state.get("ema_updates", step)))
-                log.info("resumed from %s at step %d", ck, step)
-        csv_log = CsvLog(run_dir / "log.csv", d.is_main)
-        need_images = pixel is not None or cond is not None
-        if cache is not None:
-            ds = LatentPairDataset(train_src, cache["radar_z"], cache["lidar_z"], dc["lidar_target"], need_images)
-        else:
-            ds = BevDataset(train_src, dc["lidar_target"])
-        gen = torch.Generator().manual_seed(cfg["seed"] * 1000 + step)
-        sampler = DistributedSampler(ds, seed=cfg["seed"]) if d.enabled else None
-        loader = DataLoader(ds, batch_size=tc["batch_size"], shuffle=sampler is None, sampler=sampler, generator=gen,
-                            num_workers=tc["num_workers"], drop_last=True)
-        if len(loader) == 0:
-            raise ConfigError(f"training.batch_size: {tc['batch_size']} exceeds the {len(ds)} training pairs "
-                              f"(per process); lower it or use more data (data.every, data.max_train_pairs)")
-
-        def eval_pipeline() -> RadarSFDPipeline:
-            mods = {k: copy.deepcopy(m) for k, m in trainable.items()}
-            if ema is not None:
-                ema.copy_to(mods)
-            p = RadarSFDPipeline(vae, mods["unet"], copy.deepcopy(ddim), pipeline_config(cfg, ddim),
-                                 mods.get("cond_encoder"), device=device,
-                                 dtype="bfloat16" if amp_dtype else "float32", channels_last=tc["channels_last"])
-            return p
-
-        def run_validation():
-            pipe = eval_pipeline()
-            steps = cfg["inference"]["num_inference_steps"]
-            res = validate(lambda r: np.atleast_3d(pipe(r, steps=steps, samples=1, seed=0).bev).reshape(-1, 256, 512),
-                           val_src, cfg["validation"]["thresholds"], cfg["validation"]["batch_size"])
-            vae.to(device)  # the pipeline froze shared vae; keep it frozen (it is)
-            return res, pipe
-
-        def checkpoint() -> Path:
-            st = dict(best_cd=best_cd, ema_updates=ema.num_updates if ema else 0, config=cfg,
-                      elapsed_s=state.get("elapsed_s", 0.0) + stop.elapsed_s)
-            return save_checkpoint(run_dir, step, trainable, ema.shadow if ema else None, opt, st, tc["keep_checkpoints"])
-
-        def val_and_save(bar) -> None:
-            nonlocal best_cd
-            res, pipe = run_validation()
-            for m in trainable.values():
-                m.train()
-            csv_log.write(step=step, elapsed_s=state.get("elapsed_s", 0.0) + stop.elapsed_s, kind="val", cd_mean=res["cd_mean"],
-                          cd_median=res["cd_median"], mhd_mean=res["mhd_mean"], mhd_median=res["mhd_median"],
-                          threshold=res["threshold"])
-            msg = (f"val step {step}: CD {res['cd_mean']:.4f} MHD {res['mhd_mean']:.4f} "
-                   f"(median {res['cd_median']:.4f}/{res['mhd_median']:.4f}, thr {res['threshold']}, {res['n_frames']} frames)")
-            (bar.write if bar is not None else log.info)(msg)
-            if res["cd_mean"] < best_cd:
-                best_cd = res["cd_mean"]
-                scores = {k: v for k, v in res.items() if k != "per_threshold"}
-                pipe.config.point_threshold = float(res["threshold"])
-                pipe.config.info.update(step=step, val=scores)
-                pipe.save_pretrained(run_dir / "best")
-
-        objective = DenoiserObjective(cfg, ddpm, vae, pixel, autocast, fmt)
-        bar = tqdm(total=tc["max_steps"], initial=step, desc="denoiser", disable=not (progress and d.is_main),
-                   dynamic_ncols=True)
-        for batch in training_batches(loader, sampler, step, tc["max_steps"], stop, d, device):
-            set_warmup_lr(opt, tc["lr"], step, tc["warmup_steps"])
-            radar_bev = batch["radar"].to(device) if "radar" in batch else None
-            if cache is not None:
-                z0 = batch["lidar_z"].to(device)  # [B,4,32,64]
-                rz = batch["radar_z"].to(device) if mc["conditioning"] == "concat" else None
-            else:
-                with torch.no_grad(), autocast():
-                    z0 = encode_latent(vae, batch["lidar"].to(device).contiguous(memory_format=fmt)).float()
-                    rz = (radar_latent(vae, radar_bev.contiguous(memory_format=fmt), mc["alignment"]).float()
-                          if mc["conditioning"] == "concat" else None)
-            loss, logs = objective(model, z0, rz, radar_bev, batch.get("lidar"), gen)
-            # 6. optimiser
-            optimizer_step(opt, loss, params, tc["grad_clip"], ema)
-            step += 1
-            bar.update(1)
-            if step % tc["log_every"] == 0 or step == 1:
-                bar.set_postfix(loss=f"{logs['loss']:.4f}", mse=f"{logs['latent_mse']:.4f}", pix=f"{logs['pixel']:.4f}",
-                                **({"left": f"{(stop.max_s - stop.elapsed_s) / 60:.0f}min"} if stop.max_s else {}))
-                csv_log.write(step=step, elapsed_s=state.get("elapsed_s", 0.0) + stop.elapsed_s, kind="train",
-                              lr=opt.param_groups[0]["lr"], **logs)
-            if d.is_main and step % tc["val_every_steps"] == 0:
-                val_and_save(bar)
-            if d.is_main and step % tc["checkpoint_every_steps"] == 0:
-                checkpoint()
-        bar.close()
-        if d.is_main:
-            if step % tc["val_every_steps"] != 0 or not (run_dir / "best").is_dir():
-                val_and_save(None)
-            ck = checkpoint()
-            final = eval_pipeline()
-            final.config.info.update(step=step)
-            best_cfg = run_dir / "best" / "pipeline_config.json"
-            if best_cfg.is_file():  # carry the validated threshold over
-                final.config.point_threshold = json.loads(best_cfg.read_text())["point_threshold"]
-            final.save_pretrained(run_dir / "final")
-            summary.update(step=step, best_cd=best_cd, checkpoint=str(ck), best=str(run_dir / "best"),
-                           final=str(run_dir / "final"), stopped_by=stop.requested)
-            if best_cfg.is_file():
-                summary["best_val"] = json.loads(best_cfg.read_text())["info"].get("val")
-    return summary
+    return DenoiserTrainer(config_path, resume, progress, overrides, build_cache_only).run()
