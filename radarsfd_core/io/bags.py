@@ -5,7 +5,7 @@ message payload layouts live in :mod:`radarsfd_core.io.messages`.
 
 The reader, :func:`iter_radar_lidar_pairs`, pairs every radar frame with the lidar scan
 nearest in header stamp (within a tolerance) from any bag ``rosbags.highlevel.AnyReader``
-opens, and understands three raw-ADC message types:
+opens, and understands four raw-ADC message types:
 
 - ``sensor_msgs/msg/Image`` with the 16SC2 carrier (ours);
 - ``xwr_raw_ros/msg/RadarFrameFull`` (ConnectedSystemsLab/xwr_raw_ros): ``data`` is the raw
@@ -17,9 +17,14 @@ opens, and understands three raw-ADC message types:
 - ``dca1000_device/msg/RadarCubeMsg`` (ColoRadar): ``samples`` holds interleaved (I, Q) int16
   pairs ordered TX -> RX -> chirp -> sample with ``num_chirps_per_frame`` chirps (loops) per
   TX, as ColoRadar's ``dataset_loaders.get_adc_frame`` reads its ADC files; TX index i is the
-  i-th TX of the TDM loop.
+  i-th TX of the TDM loop;
+- ``xwr_msgs/msg/IQ`` (RadarML/xwr_ros): an ``Int16MultiArray`` laid out (chirp, tx, rx, sample),
+  IIQQ, decoded by :mod:`radarsfd_core.io.raw_formats`.
 
-Both foreign definitions are registered with the typestore (``get_types_from_msg``), so
+Frames are stamped by the policy of :mod:`radarsfd_core.io.stamps` (``stamp_source``): the header
+stamp, else the bag's log time (drivers such as xwr_raw_ros leave the header stamp 0).
+
+The foreign definitions are registered with the typestore (``get_types_from_msg``), so
 bags that carry no definitions still decode. Every problem with a bag (missing file or
 topic, truncated storage, undecodable message, wrong encoding, config mismatch) raises one
 :class:`~radarsfd_core.errors.BagError` naming the bag and what is wrong.
@@ -38,6 +43,8 @@ import numpy as np
 
 from radarsfd_core.errors import AdcFormatError, BagError, ConfigError, MessageFormatError
 from radarsfd_core.io.messages import cube_from_adc_image_msg, lidar_xyz_from_cloud_msg
+from radarsfd_core.io.raw_formats import XWR_CHIRP_INFO_MSG, XWR_CHIRP_INFO_TYPE, XWR_IQ_MSG, XWR_IQ_TYPE, cube_from_xwr_iq_msg
+from radarsfd_core.io.stamps import StampError, check_stamp_policy, choose_stamp_ns
 from radarsfd_core.radar.config import RadarConfig, load_radar_config, radar_config_from_yaml
 
 __all__ = [
@@ -94,7 +101,7 @@ int16[] samples
 """
 _IMAGE = "sensor_msgs/msg/Image"
 _CLOUD = "sensor_msgs/msg/PointCloud2"
-_RADAR_TYPES = (_IMAGE, XWR_RADAR_FRAME_FULL_TYPE, COLORADAR_CUBE_TYPE)
+_RADAR_TYPES = (_IMAGE, XWR_RADAR_FRAME_FULL_TYPE, COLORADAR_CUBE_TYPE, XWR_IQ_TYPE)
 
 
 class BagPair(NamedTuple):
@@ -118,6 +125,8 @@ def bag_typestore():
     types = {}
     types.update(get_types_from_msg(XWR_RADAR_FRAME_FULL_MSG, XWR_RADAR_FRAME_FULL_TYPE))
     types.update(get_types_from_msg(COLORADAR_CUBE_MSG, COLORADAR_CUBE_TYPE))
+    types.update(get_types_from_msg(XWR_IQ_MSG, XWR_IQ_TYPE))
+    types.update(get_types_from_msg(XWR_CHIRP_INFO_MSG, XWR_CHIRP_INFO_TYPE))
     store.register(types)
     return store
 
@@ -180,10 +189,20 @@ def cube_from_radar_message(msg, msgtype: str, config: RadarConfig) -> np.ndarra
         return _cube_from_xwr(msg, config)
     if msgtype == COLORADAR_CUBE_TYPE:
         return _cube_from_coloradar(msg, config)
+    if msgtype == XWR_IQ_TYPE:
+        return cube_from_xwr_iq_msg(msg, config)
     raise AdcFormatError(f"msgtype: {msgtype!r} is not a supported radar type {list(_RADAR_TYPES)}")
 
 
 # -- reading ----------------------------------------------------------------------------------
+def _message_stamp(msg, log_ns: int, policy: str, name: str, topic: str) -> int:
+    """Header stamp or log time of one message (:mod:`radarsfd_core.io.stamps`); BagError when neither fits."""
+    try:
+        return choose_stamp_ns(_stamp_ns(msg), log_ns, policy).ns
+    except StampError as exc:
+        raise BagError(f"bag {name}: message on {topic!r} logged at {log_ns} ns: {exc}") from None
+
+
 def _bag_errors() -> tuple[type[BaseException], ...]:
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Reader1Error
@@ -219,12 +238,14 @@ def iter_radar_lidar_pairs(
     tolerance_s: float = 0.05,
     config: RadarConfig | str | Path | None = None,
     config_topic: str = "/radar/config",
+    stamp_source: str = "auto",
 ) -> Iterator[BagPair]:
     """Yield every radar frame of a ROS 1 or ROS 2 bag with the lidar scan nearest in header stamp.
 
     ``bag_path`` is a rosbag2 directory, a ROS 1 ``.bag`` file, or a list of ROS 1 files.
     Frames without a lidar scan within ``tolerance_s`` are skipped. ``config`` (a
     :class:`RadarConfig` or a config file path) overrides the config recorded in the bag.
+    ``stamp_source`` (:mod:`radarsfd_core.io.stamps`) picks header stamp or log time per message.
     Raises :class:`BagError` for every problem with the bag.
     """
     from rosbags.highlevel import AnyReader
@@ -233,6 +254,10 @@ def iter_radar_lidar_pairs(
     name = ", ".join(str(p) for p in paths)
     if not tolerance_s >= 0:
         raise BagError(f"tolerance_s: expected >= 0, got {tolerance_s!r}")
+    try:
+        check_stamp_policy(stamp_source)
+    except ConfigError as exc:
+        raise BagError(str(exc)) from None
     for p in paths:
         if not p.exists():
             raise BagError(f"bag {p}: no such file or directory")
@@ -243,7 +268,8 @@ def iter_radar_lidar_pairs(
     except errors as exc:
         raise BagError(f"bag {name}: cannot open: {exc}") from None
     try:
-        yield from _pairs(reader, paths[0], name, radar_topic, lidar_topic, tolerance_s, config, config_topic)
+        yield from _pairs(reader, paths[0], name, radar_topic, lidar_topic, tolerance_s, config, config_topic,
+                          stamp_source)
     except errors as exc:
         if isinstance(exc, BagError):
             raise
@@ -255,7 +281,8 @@ def iter_radar_lidar_pairs(
             pass
 
 
-def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tolerance_s: float, config, config_topic) -> Iterator[BagPair]:
+def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tolerance_s: float, config, config_topic,
+           stamp_source: str = "auto") -> Iterator[BagPair]:
     by_topic: dict[str, list] = {}
     for conn in reader.connections:
         by_topic.setdefault(conn.topic, []).append(conn)
@@ -277,21 +304,21 @@ def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tol
 
     # Pass 1: all lidar scans (small), sorted by header stamp.
     scans: list[tuple[int, np.ndarray, str]] = []
-    for conn, _, raw in reader.messages(connections=by_topic[lidar_topic]):
+    for conn, log_ns, raw in reader.messages(connections=by_topic[lidar_topic]):
         msg = reader.deserialize(raw, conn.msgtype)
         try:
             points = lidar_xyz_from_cloud_msg(msg)
         except MessageFormatError as exc:
             raise BagError(f"bag {name}: lidar message on {lidar_topic!r}: {exc}") from None
-        scans.append((_stamp_ns(msg), points, str(msg.header.frame_id)))
+        scans.append((_message_stamp(msg, log_ns, stamp_source, name, lidar_topic), points, str(msg.header.frame_id)))
     scans.sort(key=lambda s: s[0])
     stamps = [s[0] for s in scans]
     tol_ns = int(round(tolerance_s * 1e9))
 
     # Pass 2: stream radar frames.
-    for conn, _, raw in reader.messages(connections=radar_conns):
+    for conn, log_ns, raw in reader.messages(connections=radar_conns):
         msg = reader.deserialize(raw, conn.msgtype)
-        stamp = _stamp_ns(msg)
+        stamp = _message_stamp(msg, log_ns, stamp_source, name, radar_topic)
         try:
             cube = cube_from_radar_message(msg, conn.msgtype, cfg)
         except (AdcFormatError, ConfigError) as exc:
