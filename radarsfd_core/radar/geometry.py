@@ -25,6 +25,7 @@ import numpy as np
 from radarsfd_core.errors import BevFormatError
 
 __all__ = [
+    "AZIMUTH_LIMIT_DEG",
     "CART_X_BINS",
     "CART_Y_BINS",
     "EVAL_PIXEL_THRESHOLD",
@@ -33,12 +34,18 @@ __all__ = [
     "RADAR_AZ_BINS",
     "RANGE_MAX_M",
     "OccupancyGridArray",
+    "OccupancyLookup",
     "cartesian_axes",
     "cartesian_image_to_points",
     "check_polar_image",
+    "occupancy_cell_max",
     "occupancy_from_polar",
+    "occupancy_grid_from_cells",
+    "occupancy_lookup",
     "polar_axes",
     "polar_image_to_points",
+    "polar_points_table",
+    "polar_uint8",
     "polar_to_cartesian_image",
     "points_to_polar_image",
 ]
@@ -51,6 +58,8 @@ CART_X_BINS = 256
 CART_Y_BINS = 512
 #: RadarHD evaluation turns every cartesian pixel above this value (of 255) into a point.
 EVAL_PIXEL_THRESHOLD = 1
+#: RadarHD keeps only |azimuth| <= 70 deg in its radar images: the radar's field of view is 140 deg
+AZIMUTH_LIMIT_DEG = 70.0
 
 
 def polar_axes(n_range: int = N_RANGE, n_az: int = LIDAR_AZ_BINS) -> tuple[np.ndarray, np.ndarray]:
@@ -63,6 +72,32 @@ def polar_axes(n_range: int = N_RANGE, n_az: int = LIDAR_AZ_BINS) -> tuple[np.nd
 def cartesian_axes() -> tuple[np.ndarray, np.ndarray]:
     """x (rows) and y (columns) of the RadarHD evaluation raster, metres."""
     return np.linspace(0.0, RANGE_MAX_M, CART_X_BINS), np.linspace(-RANGE_MAX_M, RANGE_MAX_M, CART_Y_BINS)
+
+
+def polar_uint8(bev: np.ndarray, threshold: float) -> np.ndarray:
+    """The one thresholding rule of a predicted BEV: uint8 255 where ``bev > threshold``, else 0.
+
+    This image is what the RadarHD protocol scores and what the published points are made of;
+    any shape (a single BEV or a batch) is kept.
+    """
+    mask = np.asarray(bev) > threshold
+    return np.multiply(mask.view(np.uint8), np.uint8(255), dtype=np.uint8)
+
+
+@lru_cache(maxsize=4)
+def polar_points_table(n_range: int = N_RANGE, n_az: int = LIDAR_AZ_BINS) -> np.ndarray:
+    """(x, y, 0) of every polar pixel's node, ``(n_range * n_az, 3)`` float32 in row-major polar order.
+
+    Computed once (float64, then rounded to float32), so a frame's points are one gather of
+    the flat indices of its point pixels. Read-only: it is shared by every caller.
+    """
+    ranges, azimuths = polar_axes(n_range, n_az)
+    r, a = np.meshgrid(ranges, azimuths, indexing="ij")
+    table = np.zeros((n_range * n_az, 3), dtype=np.float32)
+    table[:, 0] = (r * np.cos(a)).ravel()
+    table[:, 1] = (r * np.sin(a)).ravel()
+    table.setflags(write=False)
+    return table
 
 
 def check_polar_image(img: np.ndarray, name: str = "img", n_az: int | None = None) -> np.ndarray:
@@ -178,7 +213,7 @@ def occupancy_from_polar(
     prob_polar: np.ndarray,
     resolution_m: float = 0.05,
     extent_m: float = RANGE_MAX_M,
-    field_of_view_deg: float = 180.0,
+    field_of_view_deg: float = 2 * AZIMUTH_LIMIT_DEG,
 ) -> OccupancyGridArray:
     """Cartesian occupancy grid from a polar occupancy-probability image (0..1).
 
@@ -186,41 +221,68 @@ def occupancy_from_polar(
     the larger of (a) the polar pixel its centre falls in and (b) the largest polar pixel
     whose node lands inside it, so thin structures at short range, where many polar
     pixels share one cell, are not lost. Cells beyond ``extent_m`` / 10.8 m range or
-    outside +-``field_of_view_deg``/2 are unknown (-1).
+    outside +-``field_of_view_deg``/2 are unknown (-1); the default field of view is the
+    radar's (+-:data:`AZIMUTH_LIMIT_DEG`), so cells it cannot see never read as free.
     """
-    prob = check_polar_image(prob_polar, "prob_polar").astype(np.float32)
+    prob = check_polar_image(prob_polar, "prob_polar")
     if prob.min(initial=0.0) < 0.0 or prob.max(initial=0.0) > 1.0:
         raise BevFormatError("prob_polar: probabilities must lie in [0, 1]")
+    lookup = occupancy_lookup(prob.shape[0], prob.shape[1], resolution_m, extent_m, field_of_view_deg)
+    cells = occupancy_cell_max(prob.astype(np.float32, copy=False), lookup)
+    return occupancy_grid_from_cells(cells, lookup)
+
+
+class OccupancyLookup(NamedTuple):
+    """Index tables of one (polar shape, grid) combination, computed once per geometry.
+
+    Every cell in range and field of view has a set of polar pixels: the one under its
+    centre and every pixel whose node lands inside it. Cells are grouped by the size ``k`` of
+    that set (above 8 rounded up to a power of two, a short set repeating its last member);
+    group ``g`` is a ``(k, n_g)`` table of flat polar indices, its cells in polar order so the
+    gather streams through memory. A frame's per-cell maximum is then one gather and one
+    column-wise max per group instead of a per-cell loop (``np.maximum.reduceat`` spends ~10 ms
+    on the ~70 k small groups of the default grid).
+    """
+
+    shape: tuple[int, int]  # (rows = y, cols = x)
+    origin_xy: tuple[float, float]
+    resolution_m: float
+    cells: np.ndarray  # flat grid index of every visible cell, in group order
+    groups: tuple[np.ndarray, ...]  # (k, n_g) intp flat polar indices, groups in ``cells`` order
+
+
+def occupancy_lookup(
+    n_range: int, n_az: int, resolution_m: float, extent_m: float, field_of_view_deg: float
+) -> OccupancyLookup:
+    """The cached :class:`OccupancyLookup` of a polar shape and grid (BevFormatError on a bad grid)."""
     if not (resolution_m > 0 and extent_m > 0 and 0 < field_of_view_deg <= 180):
         raise BevFormatError(
             f"occupancy: need resolution_m > 0, extent_m > 0, 0 < field_of_view_deg <= 180, got "
             f"{resolution_m}, {extent_m}, {field_of_view_deg}"
         )
-    lookup = _occupancy_lookup(prob.shape[0], prob.shape[1], float(resolution_m), float(extent_m), float(field_of_view_deg))
-    cell = prob[lookup.cell_ri, lookup.cell_ai]  # (a) the polar pixel under each cell centre
-    node_max = np.zeros(lookup.shape, dtype=np.float32)  # (b) max of the polar nodes inside each cell
-    node_max.ravel()[lookup.cells] = np.maximum.reduceat(prob.ravel()[lookup.node_flat], lookup.starts)
-    cell = np.maximum(cell, node_max)
-    inside, origin = lookup.inside, lookup.origin_xy
-    data = np.where(inside, np.rint(cell * 100.0), -1).astype(np.int8)
-    return OccupancyGridArray(data=data, resolution_m=float(resolution_m), origin_xy=origin)
+    return _occupancy_lookup(int(n_range), int(n_az), float(resolution_m), float(extent_m), float(field_of_view_deg))
 
 
-class _OccupancyLookup(NamedTuple):
-    """Index tables of one (polar shape, grid) combination, computed once."""
+def occupancy_cell_max(values_flat: np.ndarray, lookup: OccupancyLookup) -> np.ndarray:
+    """Per visible cell (``lookup.cells`` order), the largest value of its polar pixel set.
 
-    shape: tuple[int, int]
-    origin_xy: tuple[float, float]
-    inside: np.ndarray  # bool [rows, cols]: within range and field of view
-    cell_ri: np.ndarray  # polar row under each cell centre
-    cell_ai: np.ndarray  # polar column under each cell centre
-    node_flat: np.ndarray  # flat polar index of each node inside the grid, grouped by cell
-    cells: np.ndarray  # flat grid index of each group
-    starts: np.ndarray  # start of each group in node_flat (for np.maximum.reduceat)
+    ``values_flat`` is a polar image (or its ravel), float32.
+    """
+    flat = values_flat.reshape(-1)
+    return np.concatenate([flat.take(table).max(axis=0) for table in lookup.groups])
+
+
+def occupancy_grid_from_cells(prob_cells: np.ndarray, lookup: OccupancyLookup) -> OccupancyGridArray:
+    """Occupancy probabilities of the visible cells (0..1) -> the int8 grid, -1 everywhere else."""
+    data = np.full(lookup.shape[0] * lookup.shape[1], -1, dtype=np.int8)
+    percent = np.multiply(prob_cells, 100.0, dtype=np.float32)
+    data[lookup.cells] = np.rint(percent, out=percent)
+    return OccupancyGridArray(data=data.reshape(lookup.shape), resolution_m=lookup.resolution_m,
+                              origin_xy=lookup.origin_xy)
 
 
 @lru_cache(maxsize=16)
-def _occupancy_lookup(n_range: int, n_az: int, resolution_m: float, extent_m: float, fov_deg: float) -> _OccupancyLookup:
+def _occupancy_lookup(n_range: int, n_az: int, resolution_m: float, extent_m: float, fov_deg: float) -> OccupancyLookup:
     n_x = int(np.ceil(extent_m / resolution_m))
     n_y = 2 * n_x
     origin = (0.0, -n_x * resolution_m)
@@ -229,15 +291,35 @@ def _occupancy_lookup(n_range: int, n_az: int, resolution_m: float, extent_m: fl
     gx, gy = np.meshgrid(cx, cy)  # [rows = y, cols = x]
     r = np.hypot(gx, gy)
     az = np.arctan2(gy, gx)
-    inside = (r <= min(extent_m, RANGE_MAX_M)) & (np.abs(az) <= np.deg2rad(fov_deg) / 2)
+    inside = ((r <= min(extent_m, RANGE_MAX_M)) & (np.abs(az) <= np.deg2rad(fov_deg) / 2)).ravel()
     ranges, azimuths = polar_axes(n_range, n_az)
-    cell_ri = np.clip(np.searchsorted(ranges, r, side="left"), 0, n_range - 1)
-    cell_ai = np.clip(np.searchsorted(azimuths, az, side="left"), 0, n_az - 1)
+    # (a) the polar pixel under each cell centre
+    cell_ri = np.clip(np.searchsorted(ranges, r.ravel(), side="left"), 0, n_range - 1)
+    cell_ai = np.clip(np.searchsorted(azimuths, az.ravel(), side="left"), 0, n_az - 1)
+    visible = np.flatnonzero(inside)
+    member_cell = [visible]
+    member_pixel = [(cell_ri * n_az + cell_ai)[visible]]
+    # (b) the polar nodes inside each cell
     rr, aa = np.meshgrid(ranges, azimuths, indexing="ij")
     col = np.floor((rr * np.cos(aa) - origin[0]) / resolution_m).astype(np.int64).ravel()
     row = np.floor((rr * np.sin(aa) - origin[1]) / resolution_m).astype(np.int64).ravel()
     ok = np.flatnonzero((col >= 0) & (col < n_x) & (row >= 0) & (row < n_y))
     node_cell = row[ok] * n_x + col[ok]
-    order = np.argsort(node_cell, kind="stable")
-    cells, starts = np.unique(node_cell[order], return_index=True)
-    return _OccupancyLookup((n_y, n_x), origin, inside, cell_ri, cell_ai, ok[order], cells, starts)
+    seen = inside[node_cell]
+    member_cell.append(node_cell[seen])
+    member_pixel.append(ok[seen])
+    # unique (cell, pixel) pairs sorted by cell, then the cells grouped by set size
+    n_pix = n_range * n_az
+    pairs = np.unique(np.concatenate(member_cell) * n_pix + np.concatenate(member_pixel))
+    pair_cell, pair_pixel = pairs // n_pix, pairs % n_pix
+    cells, starts, counts = np.unique(pair_cell, return_index=True, return_counts=True)
+    # exact set sizes up to 8 (no padding where most cells are), powers of two above
+    size_class = np.where(counts <= 8, counts, 1 << np.ceil(np.log2(counts)).astype(np.int64))
+    order_cells, groups = [], []
+    for k in np.unique(size_class):
+        sel = np.flatnonzero(size_class == k)
+        sel = sel[np.argsort(pair_pixel[starts[sel]], kind="stable")]  # polar order: the gathers stream
+        slots = np.minimum(np.arange(k)[:, None], counts[sel][None, :] - 1)  # (k, n_g), repeat the last member
+        groups.append(np.ascontiguousarray(pair_pixel[starts[sel][None, :] + slots], dtype=np.intp))
+        order_cells.append(cells[sel])
+    return OccupancyLookup((n_y, n_x), origin, resolution_m, np.concatenate(order_cells), tuple(groups))

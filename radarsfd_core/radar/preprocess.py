@@ -37,7 +37,7 @@ import scipy.fft
 
 from radarsfd_core.radar.adc import validate_cube
 from radarsfd_core.errors import AdcFormatError, ConfigError
-from radarsfd_core.radar.geometry import N_RANGE, RADAR_AZ_BINS, RANGE_MAX_M, polar_axes
+from radarsfd_core.radar.geometry import AZIMUTH_LIMIT_DEG, N_RANGE, RADAR_AZ_BINS, RANGE_MAX_M, polar_axes
 from radarsfd_core.radar.config import RadarConfig
 
 __all__ = [
@@ -66,8 +66,6 @@ ANGLE_FFT_SIZE = 64
 SKIP_RANGE_BINS = 6
 #: default light threshold: keep cells >= this fraction of the frame maximum
 LIGHT_THRESHOLD = 0.05
-#: RadarHD keeps only |azimuth| <= 70 deg in its radar images
-AZIMUTH_LIMIT_DEG = 70.0
 #: element spacing the angle FFT assumes, wavelengths
 _ELEMENT_SPACING_WL = 0.5
 #: smallest magnitude fed to log10 (threshold 0 keeps exact zeros)

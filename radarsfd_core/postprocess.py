@@ -1,0 +1,114 @@
+"""Densified BEV -> what a frame publishes: the thresholded polar image, points, confidence, occupancy.
+
+The last stage of :class:`radarsfd_core.frame_processing.FrameProcessor`, kept apart so it is one
+function of arrays (no model) with every per-pixel lookup precomputed per geometry in
+:mod:`radarsfd_core.radar.geometry`; it costs well under 2 ms a frame (``benchmarks/bench_postprocess.py``).
+
+Points: every BEV pixel strictly above the point threshold (:func:`geometry.polar_uint8`), at the
+(x, y, 0) of its polar node (:func:`geometry.polar_points_table`), in polar row-major order.
+
+Confidence (the published ``intensity``): the ensemble mean times one minus the normalised
+ensemble spread, ``bev * (1 - spread / 0.5)`` clipped to [0, 1]. 0.5 is the largest standard
+deviation values in [0, 1] can have (half the samples 0, half 1), so a pixel the K samples
+agree on keeps its value and one they split on evenly gets 0. With K = 1 it is the BEV value.
+
+Occupancy: the BEV is mapped to a probability whose 0.5 sits at the point threshold
+(``0.5 * bev / thr`` below it, ``0.5 + 0.5 * (bev - thr) / (1 - thr)`` above, and at least
+:data:`OCCUPIED_MIN` on every point cell) and rasterised as :func:`geometry.occupancy_from_polar`
+does: every cell holding a point reads occupied (> 50), every other cell in the field of view and
+range reads free-ish (<= 50), everything outside is unknown (-1). The map is non-decreasing and
+computed element-wise, so the maximum over a cell's pixels commutes with it: the cell maxima are
+taken on the BEV and only those are mapped, bit-identical to mapping the whole image first.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from radarsfd_core.errors import BevFormatError
+from radarsfd_core.radar.geometry import (
+    LIDAR_AZ_BINS,
+    N_RANGE,
+    OccupancyGridArray,
+    occupancy_cell_max,
+    occupancy_grid_from_cells,
+    occupancy_lookup,
+    polar_points_table,
+    polar_uint8,
+)
+
+__all__ = ["OCCUPIED_MIN", "Postprocessed", "confidence_from_ensemble", "occupancy_probability", "postprocess"]
+
+#: occupancy probability given at least to a cell holding a point (reads as 51 %, "occupied")
+OCCUPIED_MIN = 0.51
+#: the largest standard deviation of values in [0, 1]
+_MAX_SPREAD = 0.5
+_BEV_SHAPE = (N_RANGE, LIDAR_AZ_BINS)
+
+
+class Postprocessed(NamedTuple):
+    """The published products of one BEV."""
+
+    polar_uint8: np.ndarray  # uint8 (256, 512): 255 where bev > threshold, else 0 (what the metric scores)
+    points: np.ndarray  # float32 (N, 3) x, y, z metres, sensor frame, z = 0, polar row-major order
+    intensity: np.ndarray  # float32 (N,) confidence in [0, 1] of each point
+    occupancy: OccupancyGridArray  # int8 [rows = y, cols = x], origin = corner of cell (0, 0)
+
+
+def confidence_from_ensemble(bev: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    """``bev * (1 - spread / 0.5)`` clipped to [0, 1], float32 (module docstring)."""
+    conf = np.asarray(bev, dtype=np.float32) * (1.0 - np.asarray(spread, dtype=np.float32) / _MAX_SPREAD)
+    return np.clip(conf, 0.0, 1.0).astype(np.float32, copy=False)
+
+
+def occupancy_probability(bev: np.ndarray, threshold: float) -> np.ndarray:
+    """Map BEV values to occupancy probability with 0.5 at ``threshold`` (module docstring), float32.
+
+    ``0.5 * bev / thr`` at or below the threshold, ``max(0.5 + 0.5 * (bev - thr) / (1 - thr),
+    OCCUPIED_MIN)`` above, clipped to [0, 1]; evaluated in place in two float32 buffers.
+    """
+    bev = np.asarray(bev, dtype=np.float32)
+    prob = np.multiply(bev, 0.5)
+    if threshold > 0:
+        np.divide(prob, threshold, out=prob)
+    else:
+        prob.fill(0.0)
+    high = np.subtract(bev, threshold)
+    np.multiply(high, 0.5, out=high)
+    np.divide(high, 1.0 - threshold, out=high)
+    np.add(high, 0.5, out=high)
+    np.maximum(high, OCCUPIED_MIN, out=high)
+    np.copyto(prob, high, where=bev > threshold)
+    return np.clip(prob, 0.0, 1.0, out=prob)
+
+
+def postprocess(
+    bev: np.ndarray,
+    spread: np.ndarray,
+    threshold: float,
+    resolution_m: float,
+    extent_m: float,
+    field_of_view_deg: float,
+) -> Postprocessed:
+    """Threshold, points, confidence and occupancy of one float32 BEV ``(256, 512)`` and its spread.
+
+    Raises BevFormatError on a wrong shape or non-finite values (a broken model output), naming them.
+    """
+    bev = np.asarray(bev, dtype=np.float32)
+    spread = np.asarray(spread, dtype=np.float32)
+    if bev.shape != _BEV_SHAPE or spread.shape != _BEV_SHAPE:
+        raise BevFormatError(f"bev / spread: expected shape {_BEV_SHAPE}, got {bev.shape} / {spread.shape}")
+    if not np.isfinite(bev).all():
+        raise BevFormatError(f"bev: the model returned {int((~np.isfinite(bev)).sum())} NaN or infinite values")
+    lookup = occupancy_lookup(N_RANGE, LIDAR_AZ_BINS, resolution_m, extent_m, field_of_view_deg)
+    polar = polar_uint8(bev, threshold)
+    flat = np.flatnonzero(polar.astype(bool))  # polar row-major order (nonzero is ~4x faster on bool)
+    points = polar_points_table(N_RANGE, LIDAR_AZ_BINS).take(flat, axis=0)
+    point_spread = spread.reshape(-1).take(flat)
+    if not np.isfinite(point_spread).all():
+        raise BevFormatError("spread: the model returned NaN or infinite values at point pixels")
+    intensity = confidence_from_ensemble(bev.reshape(-1).take(flat), point_spread)
+    cell_prob = occupancy_probability(occupancy_cell_max(bev, lookup), threshold)
+    return Postprocessed(polar, points, intensity, occupancy_grid_from_cells(cell_prob, lookup))
