@@ -16,7 +16,7 @@ import yaml
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.schedulers import DEFAULT_SCHEDULE
 
-__all__ = ["AE_DEFAULTS", "DENOISER_DEFAULTS", "deep_merge", "load_config", "load_yaml_with_base"]
+__all__ = ["AE_DEFAULTS", "DENOISER_DEFAULTS", "config_reference", "deep_merge", "load_config", "load_yaml_with_base"]
 
 _COMMON_DATA = dict(
     source="radarhd",  # radarhd | npz
@@ -135,3 +135,16 @@ def load_config(path: str | Path, defaults: dict[str, Any]) -> dict[str, Any]:
     cfg = deep_merge(defaults, load_yaml_with_base(path))
     cfg["_config_path"] = str(Path(path).resolve())
     return cfg
+
+
+def config_reference(path: str | Path | None) -> str | None:
+    """How a model records its training config: relative to the working directory (the repository
+    root: ``config/train_cpu_default.yaml``) when under it, else the file name only, never a
+    machine's absolute path."""
+    if not path:
+        return None
+    resolved = Path(path).resolve()
+    try:
+        return resolved.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return resolved.name

@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import json
 import logging
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +40,7 @@ from radarsfd_core.model.models.conditioning import decode_latent, denoise, enco
 from radarsfd_core.model.models.unet import build_unet
 from radarsfd_core.model.pipelines.radarsfd_pipeline import PipelineConfig, RadarSFDPipeline
 from radarsfd_core.model.schedulers import make_ddim, make_ddpm, predicted_x0, training_target
-from radarsfd_core.training.config import DENOISER_DEFAULTS
+from radarsfd_core.training.config import DENOISER_DEFAULTS, config_reference
 from radarsfd_core.training.data import BevDataset, LatentPairDataset, make_sources
 from radarsfd_core.training.latent_cache import CacheInterrupted, build_latent_cache
 from radarsfd_core.training.trainer import Trainer
@@ -177,7 +178,8 @@ def pipeline_config(cfg: dict[str, Any], ddim, threshold: float = 0.5, info: dic
         num_inference_steps=1 if regressor else int(inference["num_inference_steps"]),
         ensemble_size=int(inference["ensemble_size"]), init_noise="zero" if regressor else inference["init_noise"],
         point_threshold=float(threshold), prediction_type=ddim.config.prediction_type,
-        info=dict(info or {}, lidar_target=cfg["data"]["lidar_target"], config=cfg.get("_config_path")),
+        info=dict(info or {}, lidar_target=cfg["data"]["lidar_target"],
+                  config=config_reference(cfg.get("_config_path"))),
     )
 
 
@@ -273,18 +275,18 @@ class DenoiserTrainer(Trainer):
 
     def save_best(self, pipeline: RadarSFDPipeline, result: ValResult) -> None:
         scores = {k: v for k, v in result.items() if k != "per_threshold"}
-        pipeline.config.point_threshold = float(result["threshold"])
-        pipeline.config.info.update(step=self.step, val=scores)
+        pipeline.config = replace(pipeline.config, point_threshold=float(result["threshold"]),
+                                  info={**pipeline.config.info, "step": self.step, "val": scores})
         pipeline.save_pretrained(self.run_dir / "best")
 
     def save_final(self) -> None:
         """``RUN_DIR/final``: the EMA pipeline at the last step with the best validated threshold."""
         final = self.ema_pipeline()
-        final.config.info.update(step=self.step)
+        final.config = replace(final.config, info={**final.config.info, "step": self.step})
         best_config = self.run_dir / "best" / "pipeline_config.json"
         if best_config.is_file():
             best = json.loads(best_config.read_text())
-            final.config.point_threshold = best["point_threshold"]
+            final.config = replace(final.config, point_threshold=best["point_threshold"])
             self.summary["best_val"] = best["info"].get("val")
         final.save_pretrained(self.run_dir / "final")
         self.summary["final"] = str(self.run_dir / "final")

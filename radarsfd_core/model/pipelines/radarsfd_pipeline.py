@@ -41,16 +41,29 @@ from radarsfd_core.model.models.conditioning import ALIGNMENTS, decode_latent, d
 from radarsfd_core.model.models.cond_encoder import RadarTokenEncoder
 from radarsfd_core.model.models._loading import load_diffusers_dir
 
-__all__ = ["PIPELINE_CONFIG_NAME", "PipelineConfig", "RadarSFDOutput", "RadarSFDPipeline"]
+__all__ = [
+    "PIPELINE_CONFIG_NAME",
+    "PipelineConfig",
+    "RadarSFDOutput",
+    "RadarSFDPipeline",
+    "initial_latents",
+    "load_pipeline_config",
+    "load_scheduler",
+    "write_pipeline_config",
+]
 
 PIPELINE_CONFIG_NAME = "pipeline_config.json"
 RADAR_SHAPE = (256, 64)
 LIDAR_SHAPE = (256, 512)
 
 
-@dataclass
+@dataclass(frozen=True)
 class PipelineConfig:
-    """Recommended inference settings, stored as ``pipeline_config.json``."""
+    """Recommended inference settings, stored as ``pipeline_config.json``.
+
+    Frozen: a loaded model's settings cannot drift in memory; derive a changed copy with
+    ``dataclasses.replace(config, point_threshold=...)`` and store it with :func:`write_pipeline_config`.
+    """
 
     conditioning: Literal["concat", "cross_attn"] = "concat"
     alignment: Literal["resize_bev", "resize_latent"] = "resize_latent"
@@ -93,6 +106,51 @@ class PipelineConfig:
         if unknown:
             raise ConfigError(f"pipeline config: unknown keys {sorted(unknown)}")
         return cls(**d).validate()
+
+
+def load_pipeline_config(path: str | Path) -> PipelineConfig:
+    """``DIR/pipeline_config.json`` -> :class:`PipelineConfig`; any defect is a CheckpointError."""
+    path = Path(path)
+    cfg_file = path / PIPELINE_CONFIG_NAME
+    if not cfg_file.is_file():
+        raise CheckpointError(f"pipeline: {path} has no {PIPELINE_CONFIG_NAME} (not a RadarSFD pipeline dir)")
+    try:
+        return PipelineConfig.from_dict(json.loads(cfg_file.read_text()))
+    except (OSError, ValueError, TypeError) as err:
+        raise CheckpointError(f"pipeline: {cfg_file} is invalid: {err}") from None
+
+
+def write_pipeline_config(path: str | Path, config: PipelineConfig) -> Path:
+    """Store ``config`` (validated) as ``DIR/pipeline_config.json``, the one writer of that file."""
+    cfg_file = Path(path) / PIPELINE_CONFIG_NAME
+    data = dict(asdict(config.validate()), _class_name="RadarSFDPipeline")
+    cfg_file.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    return cfg_file
+
+
+def load_scheduler(path: str | Path, config: PipelineConfig) -> DDIMScheduler:
+    """``DIR/scheduler`` -> DDIMScheduler, checked against the pipeline config's prediction type."""
+    sched_dir = Path(path) / "scheduler"
+    try:
+        scheduler = DDIMScheduler.from_pretrained(str(sched_dir), local_files_only=True)
+    except Exception as err:
+        raise CheckpointError(f"scheduler: cannot load {sched_dir}: {type(err).__name__}: {err}") from None
+    if scheduler.config.prediction_type != config.prediction_type:
+        raise CheckpointError(
+            f"scheduler: prediction_type {scheduler.config.prediction_type!r} != pipeline config "
+            f"{config.prediction_type!r} in {path}"
+        )
+    return scheduler
+
+
+def initial_latents(config: PipelineConfig, shape: tuple[int, ...], generator: torch.Generator | None,
+                    samples: int = 1, device: str | torch.device = "cpu") -> torch.Tensor:
+    """Initial x_T of ``shape`` ``[B*K,4,h,w]``: zeros (regressor, or init_noise zero with one sample
+    per frame) or seeded gaussian (ensembles, so their members differ). Every backend draws here,
+    so the same seed gives the same x_T whichever backend runs the network."""
+    if config.mode == "regressor" or (config.init_noise == "zero" and samples == 1):
+        return torch.zeros(shape, device=device)
+    return torch.randn(shape, generator=generator, device=generator.device if generator else "cpu").to(device)
 
 
 class RadarSFDOutput(NamedTuple):
@@ -178,29 +236,13 @@ class RadarSFDPipeline:
                         dtype: Literal["float32", "bfloat16"] = "float32", channels_last: bool = True) -> "RadarSFDPipeline":
         """Load a pipeline directory (layout in the module docstring); any defect is a CheckpointError."""
         path = Path(path)
-        cfg_file = path / PIPELINE_CONFIG_NAME
-        if not cfg_file.is_file():
-            raise CheckpointError(f"pipeline: {path} has no {PIPELINE_CONFIG_NAME} (not a RadarSFD pipeline dir)")
-        try:
-            raw = json.loads(cfg_file.read_text())
-            config = PipelineConfig.from_dict(raw)
-        except (OSError, ValueError, TypeError) as err:
-            raise CheckpointError(f"pipeline: {cfg_file} is invalid: {err}") from None
+        config = load_pipeline_config(path)
         vae = load_diffusers_dir(AutoencoderTiny, path / "vae", "vae")
         unet = load_diffusers_dir(UNet2DConditionModel, path / "unet", "unet")
         cond = None
         if config.conditioning == "cross_attn":
             cond = load_diffusers_dir(RadarTokenEncoder, path / "cond_encoder", "cond_encoder")
-        sched_dir = path / "scheduler"
-        try:
-            scheduler = DDIMScheduler.from_pretrained(str(sched_dir), local_files_only=True)
-        except Exception as err:
-            raise CheckpointError(f"scheduler: cannot load {sched_dir}: {type(err).__name__}: {err}") from None
-        if scheduler.config.prediction_type != config.prediction_type:
-            raise CheckpointError(
-                f"scheduler: prediction_type {scheduler.config.prediction_type!r} != pipeline config "
-                f"{config.prediction_type!r} in {path}"
-            )
+        scheduler = load_scheduler(path, config)
         return cls(vae, unet, scheduler, config, cond, device=device, dtype=dtype, channels_last=channels_last)
 
     def save_pretrained(self, path: str | Path) -> Path:
@@ -210,8 +252,7 @@ class RadarSFDPipeline:
         for name, module in self.components.items():
             module.save_pretrained(str(path / name), safe_serialization=True)
         self.scheduler.save_pretrained(str(path / "scheduler"))
-        cfg = dict(asdict(self.config), _class_name=type(self).__name__)
-        (path / PIPELINE_CONFIG_NAME).write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
+        write_pipeline_config(path, self.config)
         return path
 
     # ------------------------------------------------------------------ inference
@@ -255,9 +296,7 @@ class RadarSFDPipeline:
             if tuple(latents.shape) != shape:
                 raise BevFormatError(f"latents: expected shape {shape}, got {tuple(latents.shape)}")
             return latents.to(self.device, torch.float32)
-        if self.config.mode == "regressor" or (self.config.init_noise == "zero" and samples == 1):
-            return torch.zeros(shape, device=self.device)
-        return torch.randn(shape, generator=generator, device=generator.device if generator else "cpu").to(self.device)
+        return initial_latents(self.config, shape, generator, samples, self.device)
 
     @torch.no_grad()
     def __call__(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -178,9 +179,8 @@ def test_config_mismatch_is_checkpoint_error(tmp_path):
 
 def test_unet_in_channels_must_match_conditioning():
     p = make_tiny_pipeline()
-    p.config.conditioning = "cross_attn"
     with pytest.raises(ConfigError, match="cond_encoder: required"):
-        RadarSFDPipeline(p.vae, p.unet, p.scheduler, p.config)
+        RadarSFDPipeline(p.vae, p.unet, p.scheduler, dataclasses.replace(p.config, conditioning="cross_attn"))
 
 
 def test_zero_init_single_sample_is_seed_free_but_ensembles_still_differ(radar):
@@ -190,3 +190,20 @@ def test_zero_init_single_sample_is_seed_free_but_ensembles_still_differ(radar):
     ens = zero(radar, steps=2, samples=3, seed=1)
     assert ens.spread.max() > 0  # an ensemble draws x_T, else it would be K copies of one sample
     np.testing.assert_array_equal(ens.bev, zero(radar, steps=2, samples=3, seed=1).bev)
+
+
+def test_pipeline_config_is_frozen_and_written_validated(tmp_path):
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import write_pipeline_config
+
+    p = make_tiny_pipeline()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.config.point_threshold = 0.1
+    changed = dataclasses.replace(p.config, point_threshold=0.125)
+    assert p.config.point_threshold != 0.125  # the loaded model's config is untouched
+    p.save_pretrained(tmp_path / "p")
+    write_pipeline_config(tmp_path / "p", changed)
+    assert RadarSFDPipeline.from_pretrained(tmp_path / "p").config.point_threshold == 0.125
+    before = (tmp_path / "p" / "pipeline_config.json").read_text()
+    with pytest.raises(ConfigError, match=r"point_threshold: expected in \[0, 1\)"):
+        write_pipeline_config(tmp_path / "p", dataclasses.replace(p.config, point_threshold=1.5))
+    assert (tmp_path / "p" / "pipeline_config.json").read_text() == before

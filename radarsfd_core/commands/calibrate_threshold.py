@@ -1,0 +1,38 @@
+"""``radarsfd calibrate-threshold --model DIR [--write]``: the point threshold, chosen on validation.
+
+    radarsfd calibrate-threshold --model models/radarsfd-cpu-s --every 10 --write
+
+Argparse over :func:`radarsfd_core.eval.threshold_calibration.calibrate_point_threshold`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from radarsfd_core.errors import ConfigError
+from radarsfd_core.eval.threshold_calibration import DEFAULT_THRESHOLDS
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the calibrate-threshold options."""
+    parser.add_argument("--model", type=Path, required=True, help="model directory (pipeline_config.json is updated with --write)")
+    parser.add_argument("--radarhd", type=Path, default=None, help="RadarHD clone root (default: $RADARSFD_RADARHD or ../shared/radarhd)")
+    parser.add_argument("--thresholds", default=",".join(map(str, DEFAULT_THRESHOLDS)), help="comma-separated candidates in [0, 1)")
+    parser.add_argument("--every", type=int, default=10, help="every N-th validation frame")
+    parser.add_argument("--write", action="store_true", help="store the best threshold in the model's pipeline_config.json")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Sweep, print the table, optionally write."""
+    from radarsfd_core.eval.threshold_calibration import calibrate_point_threshold, format_calibration
+
+    try:
+        thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
+    except ValueError:
+        raise ConfigError(f"--thresholds: expected comma-separated numbers, got {args.thresholds!r}") from None
+    result = calibrate_point_threshold(args.model, args.radarhd, thresholds, every=args.every, write=args.write,
+                                       progress=not args.no_progress)
+    print(format_calibration(result))
+    return 0

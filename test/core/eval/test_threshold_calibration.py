@@ -1,0 +1,49 @@
+"""radarsfd calibrate-threshold: a sweep on real validation frames, written through PipelineConfig."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from radarsfd_core.cli import main
+from radarsfd_core.model.pipelines.radarsfd_pipeline import PIPELINE_CONFIG_NAME, load_pipeline_config
+from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
+
+
+@pytest.fixture()
+def model_dir(tmp_path):
+    path = tmp_path / "tiny"
+    make_tiny_pipeline(0, point_threshold=0.5, info={"name": "tiny"}).save_pretrained(path)
+    return path
+
+
+def test_calibrate_writes_the_best_threshold_and_the_sweep(radarhd_root, model_dir, capsys):
+    before = json.loads((model_dir / PIPELINE_CONFIG_NAME).read_text())
+    rc = main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "400",
+               "--thresholds", "0.3,0.45,0.6", "--write", "--no-progress"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "<- best" in printed and "validation frames" in printed and "wrote point_threshold" in printed
+    after = json.loads((model_dir / PIPELINE_CONFIG_NAME).read_text())
+    sweep = after["info"]["threshold_sweep"]
+    per = {float(k): v["cd_mean"] for k, v in sweep["per_threshold"].items()}
+    assert sorted(per) == [0.3, 0.45, 0.6] and sweep["frames"] > 0 and sweep["every"] == 400
+    assert set(sweep["val_trajs"]) == {119, 126, 128, 133}  # validation trajectories, never the test split
+    assert after["point_threshold"] == min(per, key=per.get)
+    # everything else is kept, and the file still loads through the config class
+    assert {k: v for k, v in after.items() if k not in ("point_threshold", "info")} == \
+           {k: v for k, v in before.items() if k not in ("point_threshold", "info")}
+    assert after["info"]["name"] == "tiny"
+    assert load_pipeline_config(model_dir).point_threshold == after["point_threshold"]
+
+
+def test_calibrate_refuses_bad_input_before_work(model_dir, tmp_path, capsys):
+    original = (model_dir / PIPELINE_CONFIG_NAME).read_text()
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--thresholds", "0.1,1.5", "--write"]) == 2
+    assert "thresholds: expected values in [0, 1)" in capsys.readouterr().err
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--thresholds", "a,b"]) == 2
+    assert "--thresholds: expected comma-separated numbers" in capsys.readouterr().err
+    assert main(["calibrate-threshold", "--model", str(tmp_path / "none"), "--write"]) == 2
+    assert "model_dir" in capsys.readouterr().err
+    assert (model_dir / PIPELINE_CONFIG_NAME).read_text() == original
