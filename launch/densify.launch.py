@@ -1,7 +1,7 @@
 """Launch densify_node with the shipped parameters file.
 
     ros2 launch radarsfd_ros densify.launch.py
-    ros2 launch radarsfd_ros densify.launch.py params_file:=/path/my.yaml radar_topic:=/ti_mmwave/adc use_sim_time:=true
+    ros2 launch radarsfd_ros densify.launch.py params_file:=/path/my.yaml radar_topic:=/my_radar/adc use_sim_time:=true
 
 Arguments: ``params_file`` (default: share/radarsfd_ros/config/densify.yaml), ``radar_topic`` and
 ``heatmap_topic`` (remap the inputs), ``namespace``, ``use_sim_time`` (true when replaying a bag

@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--radar-topic", default="/radar/adc", help="raw ADC topic (16SC2 Image, xwr_raw_ros, ColoRadar)")
     p.add_argument("--lidar-topic", default="/lidar/points", help="lidar PointCloud2 topic (ground truth)")
     p.add_argument("--tolerance", type=float, default=0.05, help="max |radar - lidar| stamp difference, s")
-    p.add_argument("--radar-config", type=Path, default=None, help="radar config file (default: the one in the bag)")
+    p.add_argument("--radar-config", type=Path, default=None, help="radar config file (default: the one in the bag, else the RadarHD AWR1843BOOST config, the node's default too)")
     p.add_argument("--model", type=Path, default=None, help="model directory (default: the shipped model)")
     p.add_argument("--steps", type=int, default=None, help="DDIM steps (default: the model's)")
     p.add_argument("--samples", type=int, default=None, help="ensemble size K (default: the model's)")

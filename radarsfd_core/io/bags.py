@@ -33,6 +33,7 @@ topic, truncated storage, undecodable message, wrong encoding, config mismatch) 
 from __future__ import annotations
 
 import bisect
+import logging
 import sqlite3
 import struct
 from functools import lru_cache
@@ -45,7 +46,7 @@ from radarsfd_core.errors import AdcFormatError, BagError, ConfigError, MessageF
 from radarsfd_core.io.messages import cube_from_adc_image_msg, lidar_xyz_from_cloud_msg
 from radarsfd_core.io.raw_formats import XWR_CHIRP_INFO_MSG, XWR_CHIRP_INFO_TYPE, XWR_IQ_MSG, XWR_IQ_TYPE, cube_from_xwr_iq_msg
 from radarsfd_core.io.stamps import StampError, check_stamp_policy, choose_stamp_ns
-from radarsfd_core.radar.config import RadarConfig, load_radar_config, radar_config_from_yaml
+from radarsfd_core.radar.config import RadarConfig, default_radar_config, load_radar_config, radar_config_from_yaml
 
 __all__ = [
     "COLORADAR_CUBE_MSG",
@@ -101,6 +102,7 @@ int16[] samples
 """
 _IMAGE = "sensor_msgs/msg/Image"
 _CLOUD = "sensor_msgs/msg/PointCloud2"
+_log = logging.getLogger(__name__)
 _RADAR_TYPES = (_IMAGE, XWR_RADAR_FRAME_FULL_TYPE, COLORADAR_CUBE_TYPE, XWR_IQ_TYPE)
 
 
@@ -214,7 +216,8 @@ def _bag_errors() -> tuple[type[BaseException], ...]:
 
 
 def _resolve_config(bag: Path, reader, config: RadarConfig | str | Path | None, config_conn) -> RadarConfig:
-    """Explicit config, else the bag's config topic, else ``radar_config.yaml`` in / next to the bag."""
+    """Explicit config, else the bag's config topic, else ``radar_config.yaml`` in / next to the bag, else
+    the default config (:func:`~radarsfd_core.radar.config.default_radar_config`, the node's default), with a warning."""
     if isinstance(config, RadarConfig):
         return config
     if config is not None:
@@ -225,10 +228,13 @@ def _resolve_config(bag: Path, reader, config: RadarConfig | str | Path | None, 
     for candidate in (bag / CONFIG_FILENAME, bag.parent / CONFIG_FILENAME):
         if candidate.is_file():
             return load_radar_config(candidate)
-    raise BagError(
-        f"bag {bag}: no radar config: pass config=..., or record a std_msgs/String YAML topic, "
-        f"or put {CONFIG_FILENAME} beside the bag"
+    default = default_radar_config()
+    _log.warning(
+        "bag %s: no radar config recorded; using the default %s (the densify node's default too). "
+        "Pass config=... (bag_replay --radar-config), record a std_msgs/String YAML topic, or put %s beside the bag",
+        bag, default.name, CONFIG_FILENAME,
     )
+    return default
 
 
 def iter_radar_lidar_pairs(

@@ -127,7 +127,7 @@ def test_writer_refuses_existing_output(tmp_path):
         SimBagWriter(tmp_path / "bag", CFG)
 
 
-def test_pairing_respects_tolerance(tmp_path):
+def test_pairing_respects_tolerance(tmp_path, caplog):
     from rosbags.rosbag2 import Writer
 
     store = bag_typestore()
@@ -144,8 +144,9 @@ def test_pairing_respects_tolerance(tmp_path):
     pairs = list(iter_radar_lidar_pairs(path, tolerance_s=0.05, config=CFG))
     assert [p.stamp_ns for p in pairs] == [STAMP0]  # the second lidar scan is 80 ms late
     assert len(list(iter_radar_lidar_pairs(path, tolerance_s=0.1, config=CFG))) == 2
-    with pytest.raises(BagError, match="no radar config"):
-        list(iter_radar_lidar_pairs(path))
+    with caplog.at_level("WARNING"):  # a bag without a config reads with the node's default one, and says so
+        assert [p.radar_config for p in iter_radar_lidar_pairs(path)] == [default_radar_config()]
+    assert "no radar config recorded" in caplog.text
 
 
 def test_missing_topic_and_missing_bag(tmp_path):
