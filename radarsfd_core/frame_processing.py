@@ -7,7 +7,7 @@ Stages of :meth:`FrameProcessor.process_adc` (each timed, milliseconds, in :clas
 
     cube (chirp, rx, sample) complex64
       -> preprocess   radar_bev()                       uint8 (256, 64)  RadarHD R_*.png
-      -> inference    RadarSFDPipeline.__call__()       float (256, 512) bev, spread in [0, 1]
+      -> inference    InferenceBackend.__call__()       float (256, 512) bev, spread in [0, 1]  (ONNX Runtime or torch)
       -> postprocess  threshold -> polar_uint8, points, intensity, occupancy
 
 :meth:`FrameProcessor.densify_bev` starts at the radar BEV (a RadarHD PNG or a heatmap topic).
@@ -41,6 +41,8 @@ import numpy as np
 from radarsfd_core.radar.adc import validate_cube
 from radarsfd_core.defaults import default_model_dir, package_share_candidates
 from radarsfd_core.errors import BevFormatError, CheckpointError, ConfigError
+from radarsfd_core.model.backends import BACKENDS, InferenceBackend, check_backend, load_backend
+from radarsfd_core.model.precision import DEFAULT_PRECISION, PRECISIONS
 from radarsfd_core.radar.geometry import (
     LIDAR_AZ_BINS,
     N_RANGE,
@@ -57,6 +59,7 @@ if TYPE_CHECKING:  # torch is imported only when a model is loaded
     from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 
 __all__ = [
+    "BACKENDS",
     "DTYPES",
     "MAX_SAMPLES",
     "MAX_STEPS",
@@ -71,8 +74,8 @@ __all__ = [
     "resolve_model_dir",
 ]
 
-#: inference precisions of a loaded model
-DTYPES = ("float32", "bfloat16")
+#: inference precisions (``auto``: bf16 only where the hardware has it, :mod:`radarsfd_core.model.precision`)
+DTYPES = PRECISIONS
 #: upper bounds of the runtime settings (a DDIM run of more steps only costs time)
 MAX_STEPS = 100
 MAX_SAMPLES = 32
@@ -199,9 +202,13 @@ class FrameProcessor:
             AWR1843BOOST).
         steps, samples: DDIM steps and ensemble size; None = the model's recommendation.
         seed: seeds each frame's sampling; the same frame and seed give the same output.
-        device: torch device (``cpu``, ``cuda``, ``cuda:1``) when loading from a directory.
-        dtype: ``float32``, or ``bfloat16`` (bf16 autocast, fp32 weights; faster on recent CPUs).
-        torch_threads: intra-op threads, set in the thread that processes (0 / None: torch default).
+        backend: ``auto`` (ONNX Runtime graphs when present and valid, else torch with one warning),
+            ``torch`` or ``onnxruntime`` (:mod:`radarsfd_core.model.backends`), when loading from a directory.
+        device: ``cpu``, ``cuda``, ``cuda:1`` when loading from a directory.
+        dtype: ``auto`` (bf16 only on hardware with native bf16, else float32), ``float32``, or
+            ``bfloat16`` (torch bf16 autocast, fp32 weights).
+        torch_threads: intra-op threads, set in the thread that processes (0 / None: the engine's
+            default); ONNX Runtime takes the value given here at start-up.
         point_threshold: BEV value a pixel must exceed to be a point; None = the model's.
         light_threshold: preprocessing threshold (fraction of the frame maximum, RadarHD 0.05).
         occupancy_resolution_m, occupancy_extent_m, field_of_view_deg: the occupancy grid.
@@ -213,14 +220,15 @@ class FrameProcessor:
 
     def __init__(
         self,
-        model: str | Path | RadarSFDPipeline | None = None,
+        model: str | Path | RadarSFDPipeline | InferenceBackend | None = None,
         radar_config: RadarConfig | None = None,
         *,
         steps: int | None = None,
         samples: int | None = None,
         seed: int = 0,
+        backend: str = "auto",
         device: str = "cpu",
-        dtype: str = "float32",
+        dtype: str = DEFAULT_PRECISION,
         torch_threads: int | None = None,
         point_threshold: float | None = None,
         light_threshold: float = LIGHT_THRESHOLD,
@@ -238,12 +246,21 @@ class FrameProcessor:
             occupancy_resolution_m=occupancy_resolution_m, occupancy_extent_m=occupancy_extent_m,
             field_of_view_deg=field_of_view_deg, torch_threads=0 if torch_threads is None else torch_threads,
         ))
+        check_backend(backend)
+        if dtype not in DTYPES:
+            raise ConfigError(f"dtype: expected one of {list(DTYPES)}, got {dtype!r}")
         if model is None or isinstance(model, (str, Path)):
             self.model_dir: Path | None = resolve_model_dir(model)
-            self.pipeline = self._load(self.model_dir, device, dtype)
-        else:
+            #: the inference backend (:class:`InferenceBackend`: ``.name``, ``.precision``, ``.config``)
+            self.pipeline: InferenceBackend = load_backend(self.model_dir, backend, device, dtype, threads=torch_threads)
+        elif isinstance(model, InferenceBackend):
             self.model_dir = None
             self.pipeline = model
+        else:  # an in-memory RadarSFDPipeline
+            from radarsfd_core.model.backends.torch_backend import TorchBackend
+
+            self.model_dir = None
+            self.pipeline = TorchBackend(model)
         cfg = self.pipeline.config
         self._settings = _validated(FrameSettings(
             steps=cfg.num_inference_steps if steps is None else steps,
@@ -258,27 +275,21 @@ class FrameProcessor:
         ))
         self._ranges, self._azimuths = polar_axes(N_RANGE, LIDAR_AZ_BINS)
 
-    @staticmethod
-    def _load(model_dir: Path, device: str, dtype: str) -> RadarSFDPipeline:
-        if dtype not in DTYPES:
-            raise ConfigError(f"dtype: expected one of {list(DTYPES)}, got {dtype!r}")
-        import torch
-
-        from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
-
-        try:
-            dev = torch.device(device)
-        except (RuntimeError, TypeError):
-            raise ConfigError(f"device: not a torch device: {device!r}") from None
-        if dev.type == "cuda" and not torch.cuda.is_available():
-            raise ConfigError(f"device: {device!r} requested but CUDA is not available")
-        return RadarSFDPipeline.from_pretrained(model_dir, device=dev, dtype=dtype)
-
     # ------------------------------------------------------------------ settings
     @property
     def settings(self) -> FrameSettings:
         """The settings the next frame uses."""
         return self._settings
+
+    @property
+    def backend_name(self) -> str:
+        """``torch`` or ``onnxruntime``: what ``backend`` resolved to."""
+        return self.pipeline.name
+
+    @property
+    def precision(self) -> str:
+        """``float32`` or ``bfloat16``: what ``dtype`` resolved to."""
+        return self.pipeline.precision
 
     @property
     def model_name(self) -> str:

@@ -1,0 +1,157 @@
+"""The ONNX Runtime backend: the model's exported graphs (:mod:`.graphs`) on ORT's CPU or CUDA provider.
+
+Why: on a 2-core CPU without native bf16 the single-step graph in ORT is several times faster than
+eager torch, and it does not collapse when other processes compete for the cores (docs/inference.md).
+
+One step (the default) is one call of ``single_step.onnx``; more steps run ``encode.onnx`` once,
+``unet_step.onnx`` per step with diffusers' DDIM arithmetic in Python in between, and
+``decode.onnx`` once. x_T comes from :func:`initial_latents` with the same seeded torch generator
+as the torch backend, so both give the same samples for the same seed. Graphs are float32.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.backends.base import InferenceBackend
+from radarsfd_core.model.backends.graphs import verify_graphs
+from radarsfd_core.model.pipelines.radarsfd_pipeline import (
+    LIDAR_SHAPE,
+    RadarSFDOutput,
+    RadarSFDPipeline,
+    initial_latents,
+    load_pipeline_config,
+    load_scheduler,
+)
+
+__all__ = ["OnnxRuntimeBackend", "ort_providers"]
+
+_LATENT_HW = (LIDAR_SHAPE[0] // 8, LIDAR_SHAPE[1] // 8)
+
+
+def _import_ort() -> Any:
+    try:
+        import onnxruntime
+    except ImportError:
+        raise ConfigError("backend 'onnxruntime': the onnxruntime package is not installed") from None
+    return onnxruntime
+
+
+def ort_providers(device: str) -> list[Any]:
+    """ORT execution providers for ``device`` (``cpu``, ``cuda``, ``cuda:N``); ConfigError when absent."""
+    ort = _import_ort()
+    device = str(device)
+    if device == "cpu":
+        return ["CPUExecutionProvider"]
+    if device == "cuda" or device.startswith("cuda:"):
+        if "CUDAExecutionProvider" not in ort.get_available_providers():
+            raise ConfigError(
+                f"device {device!r}: this onnxruntime has no CUDAExecutionProvider "
+                f"(available: {ort.get_available_providers()}; install onnxruntime-gpu)"
+            )
+        index = device.partition(":")[2] or "0"
+        if not index.isdigit():
+            raise ConfigError(f"device: not a CUDA device: {device!r}")
+        return [("CUDAExecutionProvider", {"device_id": int(index)}), "CPUExecutionProvider"]
+    raise ConfigError(f"device: expected 'cpu', 'cuda' or 'cuda:N', got {device!r}")
+
+
+class OnnxRuntimeBackend(InferenceBackend):
+    """Runs a model directory's verified ONNX graphs.
+
+    Args:
+        model_dir: pipeline directory holding ``onnx_manifest.json`` and the graphs.
+        device: ``cpu`` or ``cuda[:N]`` (needs onnxruntime-gpu).
+        threads: ORT intra-op threads (None / 0: ORT's default, one per physical core).
+
+    Raises:
+        CheckpointError: graphs missing, corrupt, stale, or rejected by ONNX Runtime.
+        ConfigError: onnxruntime missing, or the device's provider absent.
+    """
+
+    name = "onnxruntime"
+    precision = "float32"
+
+    def __init__(self, model_dir: str | Path, device: str = "cpu", threads: int | None = None):
+        self._ort = _import_ort()
+        self.model_dir = Path(model_dir)
+        self.device = str(device)
+        self.config = load_pipeline_config(self.model_dir)
+        self.manifest = verify_graphs(self.model_dir, self.config)
+        self.scheduler = load_scheduler(self.model_dir, self.config)
+        self.scheduler.set_timesteps(1)
+        if int(self.scheduler.timesteps[0]) != self.manifest.single_step_timestep:
+            raise CheckpointError(
+                f"onnx graphs: stale, the single-step graph runs t = {self.manifest.single_step_timestep} but the "
+                f"scheduler's one step is t = {int(self.scheduler.timesteps[0])}; re-run `radarsfd export {self.model_dir}`"
+            )
+        self._providers = ort_providers(self.device)
+        self._threads = int(threads or 0)
+        self._sessions: dict[str, Any] = {}
+        self.session("single_step")  # a graph ORT rejects fails here, at start-up
+
+    def session(self, name: str) -> Any:
+        """The ORT session of graph ``name`` (created on first use; the multi-step ones only when needed)."""
+        if name not in self._sessions:
+            so = self._ort.SessionOptions()
+            so.intra_op_num_threads = self._threads
+            so.inter_op_num_threads = 1
+            so.graph_optimization_level = self._ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+            path = self.manifest.graphs[name]
+            try:
+                self._sessions[name] = self._ort.InferenceSession(str(path), so, providers=self._providers)
+            except Exception as err:  # ORT raises its own exception types for unreadable graphs
+                raise CheckpointError(f"onnx graphs: onnxruntime cannot load {path}: {type(err).__name__}: {err}") from None
+        return self._sessions[name]
+
+    def _run(self, name: str, **inputs: np.ndarray) -> list[np.ndarray]:
+        return self.session(name).run(None, inputs)
+
+    def __call__(self, radar_bev: np.ndarray, steps: int | None = None, samples: int | None = None,
+                 seed: int | None = 0, generator: torch.Generator | None = None) -> RadarSFDOutput:
+        """Same contract as :meth:`RadarSFDPipeline.__call__` (without explicit ``latents``)."""
+        cfg = self.config
+        steps = int(steps or cfg.num_inference_steps)
+        k = int(samples or cfg.ensemble_size)
+        if steps < 1 or k < 1:
+            raise ConfigError(f"steps / samples: expected >= 1, got {steps} / {k}")
+        if cfg.mode == "regressor":
+            steps = 1
+        if generator is None and seed is not None:
+            generator = torch.Generator("cpu").manual_seed(int(seed))
+        radar_t, batched = RadarSFDPipeline.check_inputs(radar_bev)  # [B,1,256,64] float32
+        radar = radar_t.numpy()
+        b = radar.shape[0]
+        x_t = initial_latents(cfg, (b * k, 4, *_LATENT_HW), generator, samples=k)  # [B*K,4,32,64]
+        if steps == 1:
+            noise = np.ascontiguousarray(x_t.numpy().reshape(b, k, 4, *_LATENT_HW))
+            mean, spread = self._run("single_step", radar=radar, noise=noise)
+        else:
+            mean, spread = self._sample(radar, x_t, steps, b, k)
+        mean = np.asarray(mean, dtype=np.float32)
+        spread = np.asarray(spread, dtype=np.float32)
+        if not batched:
+            mean, spread = mean[0], spread[0]
+        return RadarSFDOutput(bev=mean, spread=spread)
+
+    def _sample(self, radar: np.ndarray, x: torch.Tensor, steps: int, b: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Multi-step DDIM: the U-Net step as a graph, the scheduler maths in Python (as the torch pipeline)."""
+        (radar_z,) = self._run("encode", radar=radar)  # [B,4,32,64]
+        radar_z = np.repeat(radar_z, k, axis=0)  # [B*K,4,32,64]
+        self.scheduler.set_timesteps(steps)
+        timesteps = self.scheduler.timesteps
+        for i, t in enumerate(timesteps):
+            t_in = np.full((b * k,), int(t), dtype=np.int64)
+            (out,) = self._run("unet_step", radar_z=radar_z, sample=np.ascontiguousarray(x.numpy()), timestep=t_in)
+            step = self.scheduler.step(torch.from_numpy(out), t, x, eta=0.0, return_dict=True)
+            x = step.pred_original_sample if i == len(timesteps) - 1 else step.prev_sample
+        (bev,) = self._run("decode", latent=np.ascontiguousarray(x.numpy(), dtype=np.float32))  # [B*K,1,256,512]
+        bev_t = torch.from_numpy(bev).view(b, k, *LIDAR_SHAPE)
+        mean = bev_t.mean(dim=1)
+        spread = bev_t.std(dim=1, unbiased=False) if k > 1 else torch.zeros_like(mean)
+        return mean.numpy(), spread.numpy()
