@@ -1,4 +1,6 @@
-"""Training: configs, objective, checkpoints, the two CLIs (+ --resume), npz pairs, paper recipe."""
+"""Training: configs, objective, optimizer state, the two CLIs (+ --resume), npz pairs, paper recipe.
+
+Exact resume, SIGTERM, DDP and the data options are in test_trainer.py; checkpoint damage in test_checkpoint.py."""
 
 from __future__ import annotations
 
@@ -110,17 +112,8 @@ def test_stop_flag_budget_and_signal():
         assert flag() and flag.requested == "SIGTERM"
 
 
-def _write_npz_pairs(folder: Path, n_files: int = 3, n: int = 4) -> None:
-    rng = np.random.default_rng(0)
-    folder.mkdir()
-    for i in range(n_files):
-        radar = rng.integers(0, 256, (n, 256, 64), dtype=np.uint8)
-        lidar = np.where(rng.random((n, 256, 512)) > 0.99, 255, 0).astype(np.uint8)
-        np.savez(folder / f"seq{i}.npz", radar=radar, lidar=lidar)
-
-
-def test_npz_pairs_training_with_max_minutes_stop(tmp_path):
-    _write_npz_pairs(tmp_path / "pairs")
+def test_npz_pairs_training_with_max_minutes_stop(tmp_path, make_npz_pairs):
+    make_npz_pairs(tmp_path / "pairs")
     over = {"run_dir": str(tmp_path / "run"), "data": {"source": "npz", "npz_dir": str(tmp_path / "pairs"),
                                                         "every": 1, "val_every": 1, "max_val_frames": 2}}
     s = train_denoiser(CONFIG / "train_debug.yaml", progress=False, overrides=over)
@@ -144,7 +137,7 @@ def test_cli_train_debug_then_resume(tmp_path, radarhd_root, capsys):
                      "--resume", "--max-steps", "6"]) == 0
     assert (run / "checkpoints" / "latest").read_text().strip() == "step_0000006"
     steps = [int(r.split(",")[0]) for r in (run / "log.csv").read_text().splitlines()[1:] if ",train," in r]
-    assert steps[-1] == 6 and 5 in steps  # resumed at 5, not from scratch
+    assert steps == [1, 2, 3, 4, 5, 6]  # resumed at 5; a fresh start would have logged 1..4 again
 
 
 def test_cli_train_autoencoder_debug_then_resume(tmp_path, radarhd_root):
@@ -160,8 +153,8 @@ def test_cli_train_autoencoder_debug_then_resume(tmp_path, radarhd_root):
     assert load_autoencoder(run / "best").config.scaling_factor == 1.0
 
 
-def test_batch_larger_than_dataset_is_a_config_error(tmp_path):
-    _write_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+def test_batch_larger_than_dataset_is_a_config_error(tmp_path, make_npz_pairs):
+    make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     over = {"run_dir": str(tmp_path / "run"), "data": {"source": "npz", "npz_dir": str(tmp_path / "pairs")}}
     with pytest.raises(ConfigError, match="batch_size: 4 exceeds the 1 training pairs"):
         train_denoiser(CONFIG / "train_debug.yaml", progress=False, overrides=over)
@@ -190,31 +183,3 @@ def test_paper_recipe_builds_and_runs_one_step_on_a_tiny_crop():
     loss, logs = objective(net, z0, torch.randn(1, 4, 8, 8), None, torch.zeros(1, 1, 64, 64), torch.Generator())
     loss.backward()
     assert math.isfinite(logs["loss"]) and comps["unet"].conv_in.weight.grad is not None
-
-
-def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, radarhd_root):
-    import subprocess
-    import sys
-    import time
-
-    run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "radarsfd_core.cli", "train", "--config", str(CONFIG / "train_debug.yaml"),
-           "--run-dir", str(run), "--no-progress", "--max-steps", "100000"]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        # wait until training is under way (the handler is installed before the first step); on a
-        # loaded machine start-up alone can take minutes, so the wait is generous and explicit
-        deadline = time.monotonic() + 600
-        log = run / "log.csv"
-        while not (log.is_file() and log.read_text().count(",train,") >= 3):
-            assert proc.poll() is None, "trainer exited before its third step"
-            assert time.monotonic() < deadline, "trainer did not reach its third step within 600 s"
-            time.sleep(0.5)
-        proc.send_signal(signal.SIGTERM)
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, out
-    assert '"stopped_by": "SIGTERM"' in out
-    assert (run / "checkpoints" / "latest").is_file()
