@@ -110,8 +110,16 @@ def test_bf16_autocast_close_to_fp32(tmp_path, radar):
     p = make_tiny_pipeline(seed=0)
     p.save_pretrained(tmp_path / "p")
     q = RadarSFDPipeline.from_pretrained(tmp_path / "p", dtype="bfloat16")
-    diff = np.abs(p(radar).bev - q(radar).bev)
-    assert diff.mean() < 0.05
+    seen: dict[str, set] = {"fp32": set(), "bf16": set()}  # dtypes the U-Net's input conv produces
+    hooks = [pipe.unet.conv_in.register_forward_hook(lambda m, i, out, key=key: seen[key].add(out.dtype))
+             for pipe, key in ((p, "fp32"), (q, "bf16"))]
+    try:
+        diff = np.abs(p(radar).bev - q(radar).bev)
+    finally:
+        for hook in hooks:
+            hook.remove()
+    assert seen == {"fp32": {torch.float32}, "bf16": {torch.bfloat16}}  # the dtype really was applied
+    assert 0.0 < diff.max() and diff.mean() < 0.05  # bf16 rounding shows, but stays small
 
 
 def test_missing_dir_is_checkpoint_error(tmp_path):

@@ -58,8 +58,15 @@ def test_scan_converts_to_radarhd_label_image():
     assert len(rows) > 300
     # the wall ahead (3 m) at column ~256, left wall (y = +3) at columns > 256
     assert img[np.searchsorted(np.linspace(0, 10.8, 256), 3.0), 256] == 255 or img[:, 255:258].any()
-    left = scan.points[scan.points[:, 1] > 2.9]
-    assert len(left) and np.all(left[:, 1] > 0)
+    # the side walls (y = +-3 m in the sensor frame, exact ray casting) are seen from 90 deg to the
+    # corners at 45 deg, as many returns on each, left wall left of the image centre (columns > 256)
+    left = scan.points[np.abs(scan.points[:, 1] - 3.0) < 1e-4]
+    right = scan.points[np.abs(scan.points[:, 1] + 3.0) < 1e-4]
+    assert len(left) > 100 and len(left) == len(right)
+    for wall in (left, right):  # the whole visible stretch x = 0 .. 3 m, nothing beyond the front corner
+        assert wall[:, 0].min() < 0.1 and wall[:, 0].max() > 2.9 and np.all(wall[:, 0] <= 3.0 + 1e-4)
+    assert np.nonzero(scan_to_polar_image(left))[1].min() > 256
+    assert np.nonzero(scan_to_polar_image(right))[1].max() < 256
 
 
 def test_custom_params():
