@@ -1,8 +1,10 @@
-"""Where the shipped defaults live, for every entry point (CLI, node, replay).
+"""Where the shipped defaults live, and the one place every entry point finds its model directory.
 
 The default model is looked up, in order, in ``$RADARSFD_MODEL_DIR``, the source tree's
 ``models/`` (editable / pip installs) and ``share/radarsfd_ros/models`` of an ament
 prefix (colcon installs), so one name works however the package was installed.
+:func:`resolve_model_dir` turns a user's ``--model`` / ``model_dir`` (or nothing) into a checked
+directory; the node, ``radarsfd evaluate`` / ``bag-replay`` / ``export`` / ``demo`` all call it.
 """
 
 from __future__ import annotations
@@ -11,9 +13,13 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["DEFAULT_MODEL_NAME", "default_model_dir", "package_share_candidates"]
+from radarsfd_core.errors import CheckpointError
+
+__all__ = ["DEFAULT_MODEL_NAME", "default_model_dir", "package_share_candidates", "resolve_model_dir"]
 
 DEFAULT_MODEL_NAME = "radarsfd-cpu-s"
+#: the file that marks a pipeline directory (model.pipelines.PIPELINE_CONFIG_NAME, without importing torch)
+_PIPELINE_CONFIG = "pipeline_config.json"
 
 
 def package_share_candidates() -> list[Path]:
@@ -33,6 +39,25 @@ def default_model_dir(name: str = DEFAULT_MODEL_NAME) -> Path | None:
         return Path(env)
     for base in package_share_candidates():
         cand = base / "models" / name
-        if (cand / "pipeline_config.json").is_file():
+        if (cand / _PIPELINE_CONFIG).is_file():
             return cand
     return None
+
+
+def resolve_model_dir(model: str | Path | None) -> Path:
+    """The model directory to load: ``model``, else the shipped one; CheckpointError names what is missing."""
+    if model is None or str(model) == "":
+        found = default_model_dir()
+        if found is None:
+            looked = ", ".join(str(p / "models" / DEFAULT_MODEL_NAME) for p in package_share_candidates())
+            raise CheckpointError(
+                f"model_dir: no model directory given and no shipped model {DEFAULT_MODEL_NAME} installed "
+                f"(looked in $RADARSFD_MODEL_DIR, {looked}); pass a RadarSFD pipeline directory"
+            )
+        model = found
+    path = Path(model).expanduser()
+    if not path.is_dir():
+        raise CheckpointError(f"model_dir: {path} does not exist or is not a directory")
+    if not (path / _PIPELINE_CONFIG).is_file():
+        raise CheckpointError(f"model_dir: {path} has no {_PIPELINE_CONFIG} (not a RadarSFD pipeline directory)")
+    return path

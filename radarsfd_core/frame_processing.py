@@ -38,9 +38,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from radarsfd_core.radar.adc import validate_cube
-from radarsfd_core.defaults import default_model_dir, package_share_candidates
-from radarsfd_core.errors import BevFormatError, CheckpointError, ConfigError
+from radarsfd_core.defaults import resolve_model_dir
+from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.backends import BACKENDS, InferenceBackend, check_backend, load_backend
 from radarsfd_core.model.precision import DEFAULT_PRECISION, PRECISIONS
 from radarsfd_core.radar.geometry import (
@@ -52,6 +51,7 @@ from radarsfd_core.radar.geometry import (
     occupancy_from_polar,
     polar_axes,
 )
+from radarsfd_core.radar.bev_input import check_radar_bev
 from radarsfd_core.radar.preprocess import LIGHT_THRESHOLD, radar_bev
 from radarsfd_core.radar.config import RadarConfig, default_radar_config
 
@@ -71,7 +71,6 @@ __all__ = [
     "FrameTimings",
     "confidence_from_ensemble",
     "occupancy_probability",
-    "resolve_model_dir",
 ]
 
 #: inference precisions (``auto``: bf16 only where the hardware has it, :mod:`radarsfd_core.model.precision`)
@@ -84,8 +83,6 @@ MAX_TORCH_THREADS = 64
 OCCUPIED_MIN = 0.51
 #: the largest standard deviation of values in [0, 1]
 _MAX_SPREAD = 0.5
-#: file that marks a pipeline directory (radarsfd_core.model.pipelines.PIPELINE_CONFIG_NAME, without importing torch)
-_PIPELINE_CONFIG = "pipeline_config.json"
 
 
 class FrameSettings(NamedTuple):
@@ -172,24 +169,6 @@ def _validated(settings: FrameSettings) -> FrameSettings:
         field_of_view_deg=_check_float("field_of_view_deg", settings.field_of_view_deg, 0.0, 180.0, lo_open=True),
         torch_threads=_check_int("torch_threads", settings.torch_threads, 0, MAX_TORCH_THREADS),
     )
-
-
-def resolve_model_dir(model: str | Path | None) -> Path:
-    """The model directory to load: ``model``, else the shipped one; CheckpointError names what is missing."""
-    if model is None or str(model) == "":
-        found = default_model_dir()
-        if found is None:
-            looked = ", ".join(str(p / "models") for p in package_share_candidates())
-            raise CheckpointError(
-                f"model_dir: no model directory given and no shipped model installed (looked in $RADARSFD_MODEL_DIR, {looked})"
-            )
-        model = found
-    path = Path(model).expanduser()
-    if not path.is_dir():
-        raise CheckpointError(f"model_dir: {path} does not exist or is not a directory")
-    if not (path / _PIPELINE_CONFIG).is_file():
-        raise CheckpointError(f"model_dir: {path} has no {_PIPELINE_CONFIG} (not a RadarSFD pipeline directory)")
-    return path
 
 
 class FrameProcessor:
@@ -312,10 +291,13 @@ class FrameProcessor:
 
     # ------------------------------------------------------------------ frames
     def process_adc(self, cube: np.ndarray) -> FrameResult:
-        """One ADC cube ``(chirp, rx, sample)`` -> :class:`FrameResult` (AdcFormatError on a bad cube)."""
+        """One ADC cube ``(chirp, rx, sample)`` -> :class:`FrameResult`.
+
+        The cube is checked once, by the preprocessing that reads it (``radar_bev``: dtype, shape,
+        finite azimuth chirps), raising AdcFormatError.
+        """
         s = self._settings
         t0 = time.perf_counter()
-        cube = validate_cube(cube, self.radar_config)
         bev = radar_bev(cube, self.radar_config, threshold=s.light_threshold)
         return self._densify(bev, bev, s, t0, (time.perf_counter() - t0) * 1e3)
 
@@ -326,19 +308,8 @@ class FrameProcessor:
         """
         s = self._settings
         t0 = time.perf_counter()
-        arr = np.asarray(radar)
-        if arr.shape != (N_RANGE, RADAR_AZ_BINS):
-            raise BevFormatError(f"radar_bev: expected shape ({N_RANGE}, {RADAR_AZ_BINS}), got {arr.shape}")
-        if arr.dtype == np.uint8:
-            as_uint8 = arr
-        elif arr.dtype.kind == "f":
-            if not np.all(np.isfinite(arr)):
-                raise BevFormatError(f"radar_bev: {int((~np.isfinite(arr)).sum())} NaN or infinite values")
-            if arr.min() < 0.0 or arr.max() > 1.0:
-                raise BevFormatError(f"radar_bev: float values must lie in [0, 1], got [{arr.min():.3g}, {arr.max():.3g}]")
-            as_uint8 = np.rint(arr * 255.0).astype(np.uint8)
-        else:
-            raise BevFormatError(f"radar_bev: expected uint8 or float dtype, got {arr.dtype}")
+        arr = check_radar_bev(radar)
+        as_uint8 = arr if arr.dtype == np.uint8 else np.rint(arr * 255.0).astype(np.uint8)
         return self._densify(arr, as_uint8, s, t0, 0.0)
 
     def _densify(self, model_input: np.ndarray, radar_uint8: np.ndarray, s: FrameSettings, t0: float,

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from radarsfd_core.io.datasets.radarhd import default_radarhd_root
-from radarsfd_core.defaults import default_model_dir
-from radarsfd_core.errors import ConfigError
+from radarsfd_core.defaults import default_model_dir, resolve_model_dir
+from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.eval.evaluate import (
     Predictor,
     evaluate_radarhd,
@@ -52,12 +52,13 @@ def build_methods(args: argparse.Namespace) -> dict[str, Predictor]:
 
         methods["cfar"] = lambda pair, radar: cfar_from_bev(radar)
     if "radarsfd" in names:
-        model_dir = args.model or default_model_dir()
-        if model_dir is None:
-            if not explicit:
+        try:
+            model_dir = resolve_model_dir(args.model)
+        except CheckpointError:
+            if args.model is None and not explicit:
                 print("note: no shipped model found and no --model given; skipping method radarsfd", file=sys.stderr)
                 return methods
-            raise ConfigError("--model: no model directory given and no shipped model is installed")
+            raise
         from radarsfd_core.model.predict import polar_predictor
 
         predict = polar_predictor(model_dir, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device)

@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from radarsfd_core.frame_processing import resolve_model_dir
+    from radarsfd_core.defaults import resolve_model_dir
     from radarsfd_core.model.backends.graphs import export_graphs, verify_graphs
 
     model_dir = resolve_model_dir(args.model_dir)

@@ -91,7 +91,7 @@ def test_bad_frames_raise_value_errors(processor):
     with pytest.raises(AdcFormatError, match="shape"):
         processor.process_adc(np.zeros((10, 4, 512), np.complex64))
     nan = np.zeros((config.num_chirps, config.num_rx, config.samples_per_chirp), np.complex64)
-    nan[100, 0, 0] = np.nan
+    nan[0, 0, 0] = np.nan  # a chirp of the azimuth array the preprocessing reads
     with pytest.raises(AdcFormatError, match="NaN"):
         processor.process_adc(nan)
     for bad, match in [(np.zeros((256, 63), np.uint8), "shape"), (np.full((256, 64), np.nan), "NaN"),

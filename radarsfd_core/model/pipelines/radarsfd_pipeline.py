@@ -40,6 +40,7 @@ from radarsfd_core.model.models.autoencoder import freeze_module
 from radarsfd_core.model.models.conditioning import ALIGNMENTS, decode_latent, denoise, radar_latent
 from radarsfd_core.model.models.cond_encoder import RadarTokenEncoder
 from radarsfd_core.model.models._loading import load_diffusers_dir
+from radarsfd_core.radar.bev_input import check_radar_bev
 
 __all__ = [
     "PIPELINE_CONFIG_NAME",
@@ -267,24 +268,10 @@ class RadarSFDPipeline:
             arr = radar_bev.detach().cpu().numpy()
         else:
             arr = np.asarray(radar_bev)
-        if arr.ndim == 3 and arr.shape[1:] == RADAR_SHAPE:
-            batched = True
-        elif arr.shape == RADAR_SHAPE:
-            batched, arr = False, arr[None]
-        else:
-            raise BevFormatError(f"radar_bev: expected shape {RADAR_SHAPE} or (B, {RADAR_SHAPE[0]}, {RADAR_SHAPE[1]}), got {arr.shape}")
-        if arr.shape[0] == 0:
-            raise BevFormatError("radar_bev: empty batch")
-        if arr.dtype == np.uint8:
-            x = arr.astype(np.float32) / 255.0
-        elif np.issubdtype(arr.dtype, np.floating):
-            x = arr.astype(np.float32)
-            if not np.isfinite(x).all():
-                raise BevFormatError(f"radar_bev: {int((~np.isfinite(x)).sum())} non-finite values (NaN/inf)")
-            if x.min() < 0.0 or x.max() > 1.0:
-                raise BevFormatError(f"radar_bev: float values must lie in [0, 1], got [{x.min():.3g}, {x.max():.3g}]")
-        else:
-            raise BevFormatError(f"radar_bev: expected uint8 or float dtype, got {arr.dtype}")
+        arr = check_radar_bev(arr, shape=RADAR_SHAPE, batch=True)
+        batched = arr.ndim == 3
+        x = arr.astype(np.float32) / 255.0 if arr.dtype == np.uint8 else arr.astype(np.float32)  # a copy
+        x = x if batched else x[None]
         return torch.from_numpy(x)[:, None], batched  # [B,1,256,64]
 
     def prepare_latents(self, n: int, hw: tuple[int, int], generator: torch.Generator | None,
@@ -372,7 +359,9 @@ class RadarSFDPipeline:
         This is the image scored with the RadarHD protocol (``metrics.score_polar_pair``).
         """
         thr = self.config.point_threshold if threshold is None else float(threshold)
-        return np.where(np.asarray(bev) > thr, 255, 0).astype(np.uint8)
+        from radarsfd_core.radar.geometry import polar_uint8
+
+        return polar_uint8(bev, thr)
 
     def points(self, bev: np.ndarray, threshold: float | None = None) -> np.ndarray:
         """One (x, y) point in metres per polar cell above the threshold, ``(N,2)`` float32 (single BEV)."""
