@@ -46,7 +46,7 @@ demo: $(STAMP)
 	$(BIN)/python -m radarsfd_ros.demo --out $(DEMO_OUT)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q -rs test  # -rs: every skip prints its reason
 
 clean-demo:
 	rm -rf $(DEMO_OUT)
