@@ -1,19 +1,31 @@
-"""End-to-end latency of the shipped model on this CPU: raw ADC -> BEV -> model -> points + occupancy.
+"""End-to-end latency on this CPU: raw ADC -> BEV -> model -> points + occupancy, torch vs the compiled backend.
 
-    python benchmarks/bench_end_to_end.py --out docs/bench_end_to_end.json [--model DIR] [--frames 120]
-        [--threads 2] [--dtype bfloat16]
+    .venv/bin/python benchmarks/bench_end_to_end.py --out docs/bench_end_to_end.json [--model DIR]
+        [--frames 60] [--threads 2] [--radarhd-frames 10]
 
-Simulated raw frames (corridor scene, RadarHD AWR1843 config) go through ``FrameProcessor.process_adc``
-— the node's own per-frame code — with the model's default settings (1 step, K = 1), then with
-K = 4 and with 4 DDIM steps. Reports median / p95 per stage over ``--frames`` frames (after 5
-warm-up frames) and peak resident memory. In the same run, RadarHD's 17.5 M-parameter network
-(rebuilt, random weights, ``benchmarks/radarhd_net.py``) is timed on 41 stacked BEVs, bf16 and fp32.
+One run reports:
+
+- the machine: CPU model, the flags that decide precision (``avx512f``, ``avx512_bf16``,
+  ``amx_bf16``...), thread count, load average before and after (other jobs share the cores);
+- torch eager float32 (``FrameProcessor(backend="torch", dtype="float32")``) and the default
+  ``FrameProcessor()`` (``backend auto``, ``dtype auto``: the compiled ONNX Runtime graph at the
+  auto precision), over the same simulated raw frames (corridor scene, RadarHD AWR1843 config),
+  frame by frame interleaved so both see the same contention; median / p95 per stage
+  (preprocess / model / post-processing / total) after warm-up frames;
+- where ``auto`` resolves to bfloat16 (native bf16 CPUs), torch eager at that precision as well;
+- the compiled default with K = 4 and with 4 DDIM steps;
+- the ONNX Runtime graph per stage: radar encode, U-Net, decode (the multi-step graphs, one call each);
+- RadarHD's 17.5 M-parameter network (rebuilt, random weights, ``benchmarks/radarhd_net.py``) in
+  float32 on one 41-frame stack;
+- the issue's bars: compiled >= 3x faster than torch eager fp32, >= 25x faster than RadarHD's
+  network, <= 50 ms median end to end.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import sys
 import time
@@ -26,44 +38,72 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from radarhd_net import HISTORY_FRAMES, RadarHDNet  # noqa: E402
 
 from radarsfd_core.frame_processing import FrameProcessor  # noqa: E402
+from radarsfd_core.model.precision import NATIVE_BF16_FLAGS, auto_precision, cpu_flags, cpu_model_name  # noqa: E402
 from radarsfd_core.radar.config import default_radar_config  # noqa: E402
 from radarsfd_core.sim.recording import simulate_frames  # noqa: E402
 from radarsfd_core.sim.scenes import generate_scene  # noqa: E402
 from radarsfd_core.sim.trajectory import make_trajectory  # noqa: E402
 
-WARMUP = 5
+WARMUP = 3
+#: flags worth printing: vector width and the native-bf16 ones that decide ``auto`` precision
+REPORTED_FLAGS = ("avx2", "fma", "avx512f", "avx512_vnni", *sorted(NATIVE_BF16_FLAGS), "amx_tile", "amx_int8")
+STAGES = ("preprocess", "inference", "postprocess", "total")
 
 
 def _stats(ms: list[float]) -> dict[str, float]:
     a = np.asarray(ms)
-    return {"median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)), "mean_ms": float(a.mean())}
+    return {"median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)), "mean_ms": float(a.mean()),
+            "n": int(a.size)}
 
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def bench_processor(proc: FrameProcessor, cubes: list[np.ndarray]) -> dict[str, object]:
-    """Time process_adc over the cubes (cycled), stage by stage."""
-    for cube in cubes[:WARMUP]:
-        proc.process_adc(cube)
-    stages: dict[str, list[float]] = {"preprocess": [], "inference": [], "postprocess": [], "total": []}
-    for cube in cubes[WARMUP:]:
-        t = proc.process_adc(cube).timings
-        stages["preprocess"].append(t.preprocess_ms)
-        stages["inference"].append(t.inference_ms)
-        stages["postprocess"].append(t.postprocess_ms)
-        stages["total"].append(t.total_ms)
-    return {name: _stats(v) for name, v in stages.items()} | {"frames": len(cubes) - WARMUP}
+def bench_interleaved(procs: dict[str, FrameProcessor], cubes: list[np.ndarray]) -> dict[str, dict]:
+    """process_adc of every processor on each cube in turn (same contention for all), per stage."""
+    times = {name: {s: [] for s in STAGES} for name in procs}
+    for i, cube in enumerate(cubes):
+        for name, proc in procs.items():
+            t = proc.process_adc(cube).timings
+            if i >= WARMUP:
+                for stage, value in zip(STAGES, (t.preprocess_ms, t.inference_ms, t.postprocess_ms, t.total_ms)):
+                    times[name][stage].append(value)
+    return {name: {s: _stats(v) for s, v in stages.items()} for name, stages in times.items()}
 
 
-def bench_radarhd(frames: int, dtype: str) -> dict[str, float]:
-    """RadarHD's network on one 41-frame stack, like our model on one frame."""
+def bench_ort_stages(proc: FrameProcessor, cubes: list[np.ndarray], repeats: int) -> dict[str, dict]:
+    """The compiled path split into its graphs: encode, one U-Net step, decode (K = 1)."""
+    backend = proc.backend
+    radar = (proc.process_adc(cubes[0]).radar_bev.astype(np.float32) / 255.0)[None, None]  # [1,1,256,64]
+    (radar_z,) = backend.session("encode").run(None, {"radar": radar})
+    x = np.zeros((1, 4, 32, 64), np.float32)
+    calls = {
+        "encode": lambda: backend.session("encode").run(None, {"radar": radar}),
+        "unet": lambda: backend.session("unet_step").run(None, {"radar_z": radar_z, "sample": x,
+                                                                 "timestep": np.array([999], np.int64)}),
+        "decode": lambda: backend.session("decode").run(None, {"latent": x}),
+        "single_step_graph": lambda: backend.session("single_step").run(None, {"radar": radar, "noise": x[:, None]}),
+    }
+    out = {}
+    for name, call in calls.items():
+        for _ in range(WARMUP):
+            call()
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            call()
+            ts.append((time.perf_counter() - t0) * 1e3)
+        out[name] = _stats(ts)
+    return out
+
+
+def bench_radarhd(frames: int) -> dict[str, float]:
+    """RadarHD's network in float32 on one 41-frame stack, like our model on one frame."""
     net = RadarHDNet().eval().to(memory_format=torch.channels_last)
     x = torch.rand(1, HISTORY_FRAMES, 256, 64).contiguous(memory_format=torch.channels_last)
-    ctx = torch.autocast("cpu", dtype=torch.bfloat16) if dtype == "bfloat16" else torch.autocast("cpu", enabled=False)
     times = []
-    with torch.no_grad(), ctx:
+    with torch.no_grad():
         for i in range(WARMUP + frames):
             t0 = time.perf_counter()
             net(x)
@@ -72,43 +112,95 @@ def bench_radarhd(frames: int, dtype: str) -> dict[str, float]:
     return _stats(times) | {"parameters_M": sum(p.numel() for p in net.parameters()) / 1e6}
 
 
+def _line(name: str, s: dict) -> str:
+    return (f"{name:34s} total median {s['total']['median_ms']:7.1f} ms  p95 {s['total']['p95_ms']:7.1f} ms  "
+            f"(pre {s['preprocess']['median_ms']:.1f} / model {s['inference']['median_ms']:.1f} / "
+            f"post {s['postprocess']['median_ms']:.1f})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default=None, help="pipeline dir (default: the shipped model)")
-    ap.add_argument("--frames", type=int, default=120)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--dtype", default="bfloat16", choices=("float32", "bfloat16"))
-    ap.add_argument("--radarhd-frames", type=int, default=30)
+    ap.add_argument("--frames", type=int, default=60, help="timed frames per configuration (after warm-up)")
+    ap.add_argument("--threads", type=int, default=2, help="torch and ONNX Runtime intra-op threads")
+    ap.add_argument("--radarhd-frames", type=int, default=10)
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
+    flags = cpu_flags()
+    report: dict[str, object] = {
+        "cpu": cpu_model_name(),
+        "flags": {f: f in flags for f in REPORTED_FLAGS},
+        "auto_precision": auto_precision("cpu"),
+        "threads": args.threads,
+        "cores_visible": os.cpu_count(),
+        "load_average_before": os.getloadavg(),
+        "torch": torch.__version__,
+        "note": "machine shared with other jobs while measuring; medians, interleaved frames",
+    }
     config = default_radar_config()
     scene = generate_scene("corridor", 0)
-    n = min(args.frames + WARMUP, 40)  # simulate 40 distinct frames, cycle them
-    frames = list(simulate_frames(scene, make_trajectory(scene, n, seed=0), config, seed=0))
+    frames = list(simulate_frames(scene, make_trajectory(scene, 40, seed=0), config, seed=0))
     cubes = [frames[i % len(frames)].cube for i in range(args.frames + WARMUP)]
 
-    report: dict[str, object] = {"threads": args.threads, "dtype": args.dtype, "torch": torch.__version__}
-    proc = FrameProcessor(args.model, config, dtype=args.dtype, torch_threads=args.threads)
-    report["model"] = str(proc.model_dir)
-    report["default_1step_k1"] = bench_processor(proc, cubes)
+    compiled = FrameProcessor(args.model, config, torch_threads=args.threads)  # the defaults: backend auto, dtype auto
+    procs = {"torch_eager_fp32": FrameProcessor(args.model, config, backend="torch", dtype="float32",
+                                                torch_threads=args.threads),
+             "compiled_default": compiled}
+    if compiled.precision == "bfloat16" or report["auto_precision"] == "bfloat16":
+        procs["torch_eager_auto_precision"] = FrameProcessor(args.model, config, backend="torch", dtype="auto",
+                                                             torch_threads=args.threads)
+    report["model"] = str(compiled.model_dir)
+    report["backends"] = {name: {"backend": p.backend.name, "precision": p.precision, "device": p.backend.device,
+                                 "fallback_reason": p.backend.fallback_reason} for name, p in procs.items()}
+    report["default_1step_k1"] = bench_interleaved(procs, cubes)
     report["peak_rss_mb_after_default"] = _peak_rss_mb()
-    proc.update(samples=4)
-    report["1step_k4"] = bench_processor(proc, cubes[: WARMUP + max(20, args.frames // 4)])
-    proc.update(samples=1, steps=4)
-    report["4step_k1"] = bench_processor(proc, cubes[: WARMUP + max(20, args.frames // 4)])
+    few = cubes[: WARMUP + max(10, args.frames // 4)]
+    compiled.update(samples=4)
+    report["compiled_1step_k4"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
+    compiled.update(samples=1, steps=4)
+    report["compiled_4step_k1"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
+    compiled.update(steps=1)
+    if compiled.backend.name == "onnxruntime":
+        report["onnxruntime_stages"] = bench_ort_stages(compiled, cubes, max(10, args.frames // 2))
+    report["radarhd_net_fp32"] = bench_radarhd(args.radarhd_frames)
+    report["load_average_after"] = os.getloadavg()
     report["peak_rss_mb"] = _peak_rss_mb()
-    report["radarhd_net_bf16"] = bench_radarhd(args.radarhd_frames, "bfloat16")
-    report["radarhd_net_fp32"] = bench_radarhd(max(10, args.radarhd_frames // 3), "float32")
+
+    main_runs = report["default_1step_k1"]
+    comp = main_runs["compiled_default"]["total"]["median_ms"]
+    eager = main_runs["torch_eager_fp32"]["total"]["median_ms"]
+    comp_model = main_runs["compiled_default"]["inference"]["median_ms"]
+    radarhd = report["radarhd_net_fp32"]["median_ms"]
+    report["bars"] = {
+        "speedup_vs_torch_eager_fp32_end_to_end": eager / comp,
+        "speedup_vs_torch_eager_fp32_model": main_runs["torch_eager_fp32"]["inference"]["median_ms"] / comp_model,
+        "speedup_vs_radarhd_net_fp32_end_to_end": radarhd / comp,
+        "end_to_end_median_ms": comp,
+        "pass_3x": eager / comp >= 3.0,
+        "pass_25x_radarhd": radarhd / comp >= 25.0,
+        "pass_50ms": comp <= 50.0,
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
-    for key in ("default_1step_k1", "1step_k4", "4step_k1"):
-        s = report[key]
-        print(f"{key:18s} total median {s['total']['median_ms']:7.1f} ms  p95 {s['total']['p95_ms']:7.1f} ms  "
-              f"(pre {s['preprocess']['median_ms']:.1f} / model {s['inference']['median_ms']:.1f} / post {s['postprocess']['median_ms']:.1f})")
-    for key in ("radarhd_net_bf16", "radarhd_net_fp32"):
-        print(f"{key:18s} median {report[key]['median_ms']:7.1f} ms  p95 {report[key]['p95_ms']:7.1f} ms")
+
+    print(f"cpu {report['cpu']}; flags " + " ".join(f"{f}={'yes' if v else 'no'}" for f, v in report["flags"].items()))
+    print(f"threads {args.threads} of {os.cpu_count()} visible; load average before {report['load_average_before']} "
+          f"after {report['load_average_after']} (shared machine)")
+    for name, p in report["backends"].items():
+        print(f"{name:34s} backend {p['backend']}, precision {p['precision']}, device {p['device']}")
+    for name, s in main_runs.items():
+        print(_line(name + " (1 step, K=1)", s))
+    print(_line("compiled_default (1 step, K=4)", report["compiled_1step_k4"]))
+    print(_line("compiled_default (4 steps, K=1)", report["compiled_4step_k1"]))
+    for name, s in report.get("onnxruntime_stages", {}).items():
+        print(f"onnxruntime graph {name:16s} median {s['median_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms")
+    print(f"{'radarhd_net_fp32':34s} median {radarhd:7.1f} ms  p95 {report['radarhd_net_fp32']['p95_ms']:7.1f} ms")
+    b = report["bars"]
+    print(f"bars: {b['speedup_vs_torch_eager_fp32_end_to_end']:.2f}x vs torch eager fp32 (>= 3: {b['pass_3x']}), "
+          f"{b['speedup_vs_radarhd_net_fp32_end_to_end']:.1f}x vs RadarHD (>= 25: {b['pass_25x_radarhd']}), "
+          f"{comp:.1f} ms end to end (<= 50: {b['pass_50ms']})")
     print(f"peak RSS {report['peak_rss_mb']:.0f} MB -> {args.out}")
 
 

@@ -7,8 +7,9 @@
     # --- start-up only ---
     radar_config: ""            # radar config file (.yaml / TI .cfg / mmWave Studio .json); "" = RadarHD AWR1843BOOST
     model_dir: ""               # RadarSFD pipeline directory; "" = the shipped model (share/radarsfd_ros/models/...)
-    device: "cpu"               # torch device: cpu, cuda, cuda:N
-    dtype: "float32"            # inference precision: float32 or bfloat16 (bf16 autocast)
+    backend: "auto"             # auto (ONNX Runtime graphs when valid, else torch), torch or onnxruntime
+    device: "cpu"               # cpu, cuda, cuda:N
+    dtype: "auto"               # auto (bfloat16 only with native bf16: AMX / AVX512_BF16 / CUDA), float32 or bfloat16
     diagnostics_period_s: 1.0   # seconds between /diagnostics messages
     # --- runtime ---
     steps: 0                    # DDIM steps, 0..100; 0 = the model's recommendation

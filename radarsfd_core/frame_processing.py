@@ -261,9 +261,9 @@ class FrameProcessor:
         return self._settings
 
     @property
-    def backend_name(self) -> str:
-        """``torch`` or ``onnxruntime``: what ``backend`` resolved to."""
-        return self.pipeline.name
+    def backend(self) -> InferenceBackend:
+        """The loaded backend: ``.name`` is what ``backend`` resolved to (``torch`` / ``onnxruntime``)."""
+        return self.pipeline
 
     @property
     def precision(self) -> str:

@@ -19,6 +19,8 @@ __all__ = ["add_arguments", "main", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the bag-replay options."""
+    from radarsfd_core.model.backends import add_backend_arguments
+
     p = parser
     p.add_argument("bag", type=Path, help="rosbag2 directory or ROS 1 .bag file")
     p.add_argument("--out", type=Path, required=True, help="output directory (metrics.json, per_frame.csv, cdf.png, frames.png)")
@@ -33,8 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=None, help="ensemble size K (default: the model's)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threshold", type=float, default=None, help="point threshold 0..1 (default: the model's)")
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--dtype", choices=("float32", "bfloat16"), default="float32", help="inference precision")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    add_backend_arguments(p)
     p.add_argument("--torch-threads", type=int, default=None, help="intra-op threads (default: torch's)")
     p.add_argument("--start", type=int, default=0, help="first paired frame index")
     p.add_argument("--stop", type=int, default=None, help="stop before this paired frame index")
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from radarsfd_core.frame_processing import FrameProcessor
 
     processor = FrameProcessor(args.model, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device,
-                               dtype=args.dtype, torch_threads=args.torch_threads, point_threshold=args.threshold)
+                               backend=args.backend, dtype=args.dtype, torch_threads=args.torch_threads, point_threshold=args.threshold)
     result = replay_bag(
         args.bag, args.out, processor, radar_topic=args.radar_topic, lidar_topic=args.lidar_topic,
         tolerance_s=args.tolerance, radar_config=args.radar_config, start=args.start, stop=args.stop,

@@ -9,6 +9,7 @@ import argparse
 from pathlib import Path
 
 from radarsfd_core.eval.demo import format_demo_report, run_demo
+from radarsfd_core.model.backends import add_backend_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,6 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", type=Path, default=None, help="model directory (default: the shipped model)")
     parser.add_argument("--steps", type=int, default=None, help="DDIM steps (default: the model's)")
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K (default: the model's)")
+    add_backend_arguments(parser)
     parser.add_argument("--sample", type=Path, default=None,
                         help="RadarHD root holding the sample frames (default: the sample shipped with the package)")
     parser.add_argument("--sim-frames", type=int, default=4, help="simulated raw ADC frames of the plumbing run (0: skip it)")
@@ -27,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run both parts, print the report."""
-    options = {"model": args.model, "steps": args.steps, "samples": args.samples}
+    options = {"model": args.model, "steps": args.steps, "samples": args.samples, "backend": args.backend,
+               "dtype": args.dtype}
     result = run_demo(args.out, options, sample_root=args.sample, sim_frames=args.sim_frames, seed=args.seed,
                       scene=args.scene, progress=not args.no_progress, log=lambda line: print(line, flush=True))
     print(format_demo_report(result))

@@ -9,6 +9,7 @@ from pathlib import Path
 from radarsfd_core.io.datasets.radarhd import default_radarhd_root
 from radarsfd_core.defaults import default_model_dir, resolve_model_dir
 from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.backends import add_backend_arguments
 from radarsfd_core.eval.evaluate import (
     Predictor,
     evaluate_radarhd,
@@ -33,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None, help="sampling steps (default: the model's)")
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K (default: the model's)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    add_backend_arguments(parser)
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -61,7 +63,8 @@ def build_methods(args: argparse.Namespace) -> dict[str, Predictor]:
             raise
         from radarsfd_core.model.predict import polar_predictor
 
-        predict = polar_predictor(model_dir, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device)
+        predict = polar_predictor(model_dir, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device,
+                                  dtype=args.dtype, backend=args.backend)
         methods["radarsfd"] = lambda pair, radar: predict(radar)
     return methods
 

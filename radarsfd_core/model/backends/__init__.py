@@ -14,14 +14,30 @@ Backend modules import torch / onnxruntime, so they are imported here only when 
 
 from __future__ import annotations
 
+import argparse
 import warnings
 from pathlib import Path
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.backends.base import BACKENDS, BackendFallbackWarning, InferenceBackend
-from radarsfd_core.model.precision import DEFAULT_PRECISION, resolve_precision
+from radarsfd_core.model.precision import DEFAULT_PRECISION, PRECISIONS, resolve_precision
 
-__all__ = ["BACKENDS", "BackendFallbackWarning", "InferenceBackend", "check_backend", "load_backend"]
+__all__ = [
+    "BACKENDS",
+    "BackendFallbackWarning",
+    "InferenceBackend",
+    "add_backend_arguments",
+    "check_backend",
+    "load_backend",
+]
+
+
+def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--dtype`` with the node's defaults, for every command that runs the model."""
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help="inference engine (default auto: the ONNX Runtime graphs when valid, else torch)")
+    parser.add_argument("--dtype", choices=PRECISIONS, default=DEFAULT_PRECISION,
+                        help="inference precision (default auto: bfloat16 only on hardware with native bf16)")
 
 
 def check_backend(backend: str) -> str:

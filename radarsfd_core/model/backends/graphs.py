@@ -28,6 +28,7 @@ import json
 import os
 import struct
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -288,7 +289,11 @@ def export_graphs(model_dir: str | Path, tolerance: float = 1e-4) -> Path:
         with tempfile.TemporaryDirectory(prefix="radarsfd-export-") as tmp:
             for name, (module, example, ins, outs, axes) in modules.items():
                 traced = Path(tmp) / f"{name}.onnx"  # weights embedded
-                with torch.no_grad():
+                with torch.no_grad(), warnings.catch_warnings():
+                    # shape-dependent Python branches are constant for the traced shapes; the
+                    # self-test below runs other batch sizes and K
+                    warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                    warnings.simplefilter("ignore", DeprecationWarning)
                     torch.onnx.export(module.eval(), example, str(traced), dynamo=False, input_names=ins,
                                       output_names=outs, dynamic_axes=axes, opset_version=OPSET,
                                       do_constant_folding=False)

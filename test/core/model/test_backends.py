@@ -184,9 +184,9 @@ def test_stale_graph_after_alignment_changes(shipped_copy):
 
 def test_frame_processor_backend_argument(real_frames):
     auto = FrameProcessor(SHIPPED)
-    assert auto.backend_name == "onnxruntime" and auto.precision == "float32"
+    assert auto.backend.name == "onnxruntime" and auto.precision == "float32"
     eager = FrameProcessor(SHIPPED, backend="torch", dtype="float32")
-    assert eager.backend_name == "torch"
+    assert eager.backend.name == "torch"
     a, b = auto.densify_bev(real_frames[0]), eager.densify_bev(real_frames[0])
     assert ((a.polar_uint8 > 0) == (b.polar_uint8 > 0)).mean() >= MIN_AGREEMENT
     with pytest.raises(ConfigError, match="backend"):
