@@ -1,6 +1,6 @@
 # rosdep keys of radarsfd_ros that the default rosdep database (ros/rosdistro rosdep/*.yaml) lacks.
-# All are pip packages: rosdep installs them with the pip that is first on PATH, so run it with the
-# project venv activated and `--as-root pip:false` (docs/install.md). Register once:
+# (onnxruntime has one there: python3-onnxruntime-pip.) All are pip packages: rosdep installs them
+# with the pip that is first on PATH, so run it with the project venv activated and `--as-root pip:false` (docs/install.md). Register once:
 #   echo "yaml file://$PWD/rosdep/radarsfd.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-radarsfd.list
 #   rosdep update
 # torch: rosdep's pip installer cannot choose a package index, and PyPI's Linux torch wheel is the CUDA
@@ -34,3 +34,10 @@ python3-rosbags-pip:
   ubuntu:
     pip:
       packages: [rosbags]
+python3-onnx-pip:
+  debian:
+    pip:
+      packages: [onnx]
+  ubuntu:
+    pip:
+      packages: [onnx]

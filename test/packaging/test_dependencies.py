@@ -33,12 +33,14 @@ IMPORT_KEYS = {
     "safetensors": "python3-safetensors-pip",
     "rosbags": "python3-rosbags-pip",
     "onnxruntime": "python3-onnxruntime-pip",
+    "onnx": "python3-onnx-pip",
     "rclpy": "rclpy",
     "ament_index_python": "ament_index_python",
     "launch": "launch",
     "launch_ros": "launch_ros",
     "builtin_interfaces": "builtin_interfaces",
     "std_msgs": "std_msgs",
+    "geometry_msgs": "geometry_msgs",
     "sensor_msgs": "sensor_msgs",
     "nav_msgs": "nav_msgs",
     "diagnostic_msgs": "diagnostic_msgs",
@@ -50,7 +52,7 @@ IMPORT_KEYS = {
 DEFAULT_DATABASE_KEYS = {
     "python3-numpy", "python3-scipy", "python3-yaml", "python3-tqdm", "python3-matplotlib", "python3-pil",
     "python3-pytest", "python3-onnxruntime-pip",
-    "rclpy", "ament_index_python", "launch", "launch_ros", "builtin_interfaces", "std_msgs", "sensor_msgs",
+    "rclpy", "ament_index_python", "launch", "launch_ros", "builtin_interfaces", "std_msgs", "geometry_msgs", "sensor_msgs",
     "nav_msgs", "diagnostic_msgs", "lifecycle_msgs", "rcl_interfaces", "rosgraph_msgs",
 }
 _IMPORT_ERRORS = {"ImportError", "ModuleNotFoundError"}
@@ -122,7 +124,8 @@ def test_every_declared_key_has_a_rosdep_definition():
 def test_rosdep_yaml_covers_the_custom_keys_with_the_requirements_packages():
     custom = yaml.safe_load(ROSDEP_YAML.read_text(encoding="utf-8"))
     assert isinstance(custom, dict) and custom, f"{ROSDEP_YAML} is empty or not a mapping"
-    for key in ("python3-torch-pip", "python3-diffusers-pip", "python3-safetensors-pip", "python3-rosbags-pip"):
+    for key in ("python3-torch-pip", "python3-diffusers-pip", "python3-safetensors-pip", "python3-rosbags-pip",
+                "python3-onnx-pip"):
         assert key in custom, key
     requirements = {line.split("=")[0].split(">")[0].split("<")[0].split("[")[0].strip().lower()
                     for line in (REPO / "requirements.txt").read_text().splitlines()
