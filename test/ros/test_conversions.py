@@ -113,10 +113,7 @@ def test_pointcloud2_layout_read_independently():
 
 
 def test_pointcloud2_rejects():
-    with pytest.raises(ValueError, match=r"points: expected an \(N, 3\)"):
-        pointcloud2_from_points(np.zeros((4, 2)))
-    with pytest.raises(ValueError, match="intensity: expected 4"):
-        pointcloud2_from_points(np.zeros((4, 3)), np.zeros(3))
+    # every check lives in radarsfd_core.io.messages (test/core/io/test_messages.py); here: they reach the node
     with pytest.raises(ValueError, match="NaN"):
         pointcloud2_from_points(np.full((1, 3), np.nan))
     msg = pointcloud2_from_points(np.zeros((2, 3)))

@@ -272,10 +272,20 @@ def test_simulate_command_writes_a_readable_bag(tmp_path, capsys):
         np.testing.assert_array_equal(a.lidar_points, b.lidar_points)
 
 
-def test_reader_takes_any_lidar_cloud_layout(tmp_path):
-    """An organised, big-endian, padded cloud with extra fields (as lidar drivers publish): xyz read, NaN dropped."""
+def _bag_of_one_frame(path, store, cube, cloud, stamp):
+    """A rosbag2 with one radar frame on /radar/adc and ``cloud`` on /lidar/points, both at ``stamp``."""
     from rosbags.rosbag2 import Writer
 
+    with Writer(path, version=9) as w:
+        cr = w.add_connection("/radar/adc", "sensor_msgs/msg/Image", typestore=store)
+        cl = w.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
+        w.write(cr, stamp, store.serialize_cdr(image_message(store, cube, stamp, "radar"), "sensor_msgs/msg/Image"))
+        w.write(cl, stamp, store.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
+    return path
+
+
+def test_reader_takes_any_lidar_cloud_layout(tmp_path):
+    """An organised, big-endian, padded cloud with extra fields (as lidar drivers publish): xyz read, NaN dropped."""
     store = bag_typestore()
     t = store.types
     stamp, cube, _, _ = _frames(1)[0]
@@ -289,29 +299,16 @@ def test_reader_takes_any_lidar_cloud_layout(tmp_path):
         fields=[t["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=c) for n, o, d, c in spec],
         is_bigendian=True, point_step=point.size, row_step=2 * point.size + 8,
         data=np.frombuffer(b"".join(rows), np.uint8), is_dense=False)
-    path = tmp_path / "organised"
-    with Writer(path, version=9) as w:
-        cr = w.add_connection("/radar/adc", "sensor_msgs/msg/Image", typestore=store)
-        cl = w.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
-        w.write(cr, stamp, store.serialize_cdr(image_message(store, cube, stamp, "radar"), "sensor_msgs/msg/Image"))
-        w.write(cl, stamp, store.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
-    (pair,) = iter_radar_lidar_pairs(path, config=CFG)
+    (pair,) = iter_radar_lidar_pairs(_bag_of_one_frame(tmp_path / "organised", store, cube, cloud, stamp), config=CFG)
     np.testing.assert_array_equal(pair.lidar_points, pts[[0, 2, 3]])
     assert pair.lidar_points.dtype == np.float32
 
 
 def test_reader_names_a_broken_lidar_cloud(tmp_path):
-    from rosbags.rosbag2 import Writer
-
     store = bag_typestore()
     stamp, cube, pts, inten = _frames(1)[0]
     cloud = pointcloud2_message(store, pts, inten, stamp, "lidar")
     cloud.fields = [f for f in cloud.fields if f.name != "z"]
-    path = tmp_path / "noz"
-    with Writer(path, version=9) as w:
-        cr = w.add_connection("/radar/adc", "sensor_msgs/msg/Image", typestore=store)
-        cl = w.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
-        w.write(cr, stamp, store.serialize_cdr(image_message(store, cube, stamp, "radar"), "sensor_msgs/msg/Image"))
-        w.write(cl, stamp, store.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
+    path = _bag_of_one_frame(tmp_path / "noz", store, cube, cloud, stamp)
     with pytest.raises(BagError, match=r"lidar message on '/lidar/points': PointCloud2: missing field\(s\) \['z'\]"):
         list(iter_radar_lidar_pairs(path, config=CFG))
