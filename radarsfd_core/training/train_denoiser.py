@@ -213,20 +213,28 @@ class DenoiserTrainer(Trainer):
         cache_settings = self.config["latent_cache"]
         if cache_settings["enabled"]:
             root = Path(cache_settings["dir"]) if cache_settings["dir"] else self.run_dir / "latent_cache"
-            build = lambda should_stop, progress: build_latent_cache(  # noqa: E731
-                self.vae, self.train_pairs, root, self.config["model"]["alignment"], self.config["data"]["lidar_target"],
-                cache_settings["batch_size"], self.device, self.amp_dtype, progress, should_stop=should_stop)
+
+            def build(should_stop, progress: bool):
+                return build_latent_cache(self.vae, self.train_pairs, root, self.config["model"]["alignment"],
+                                          self.config["data"]["lidar_target"], cache_settings["batch_size"],
+                                          self.device, self.amp_dtype, progress, should_stop=should_stop)
+
+            complete = True
             if self.ranks.is_main:
                 try:
                     self.latent_cache = build(self.stop, self.show_progress)
                 except CacheInterrupted as err:
                     log.warning("%s", err)
-                    self.summary.update(stopped_by=self.stop.requested, latent_cache="incomplete")
-                    return False
-            if self.ranks.enabled:
-                torch.distributed.barrier()
-                if not self.ranks.is_main:
-                    self.latent_cache = build(None, False)
+                    complete = False
+            if self.ranks.enabled:  # rank 0 tells the waiting ranks whether the cache is there to open
+                flag = torch.tensor([1.0 if complete else 0.0], device=self.device)
+                torch.distributed.broadcast(flag, src=0)
+                complete = bool(flag.item() > 0)
+            if not complete:
+                self.summary.update(stopped_by=self.stop.requested or "peer", latent_cache="incomplete")
+                return False
+            if not self.ranks.is_main:
+                self.latent_cache = build(None, False)
             self.summary["latent_cache"] = str(self.latent_cache["dir"])
         return not self.build_cache_only
 
