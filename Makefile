@@ -1,5 +1,5 @@
 # Two commands on a fresh Debian/Ubuntu machine with Python 3.11:
-#   make demo   create .venv, install everything, run the main job on the embedded default
+#   make demo   create .venv, install everything, run the main job: the shipped model on the shipped real sample
 #   make test   create .venv if needed, run the whole test suite
 PYTHON ?= python3
 VENV ?= .venv
@@ -43,7 +43,7 @@ endif
 
 demo: $(STAMP)
 	rm -rf $(DEMO_OUT)
-	$(BIN)/python -m radarsfd_ros.demo --out $(DEMO_OUT)
+	$(BIN)/radarsfd demo --out $(DEMO_OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -rs test  # -rs: every skip prints its reason

@@ -11,7 +11,6 @@ Modules:
   against the paired lidar (:mod:`radarsfd_core.eval.replay`).
 - :mod:`radarsfd_ros.bag_player` the ``bag_player`` executable: publishes a bag's radar topic
   and ``/clock`` so the live node can be watched without ``ros2 bag``.
-- :mod:`radarsfd_ros.demo` ``python -m radarsfd_ros.demo --out DIR``: simulate, replay, score.
 
 The per-frame work lives in radarsfd_core (no rclpy there); this package only maps
 parameters, QoS, messages and diagnostics onto it.

@@ -21,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_backend_arguments(parser)
     parser.add_argument("--sample", type=Path, default=None,
                         help="RadarHD root holding the sample frames (default: the sample shipped with the package)")
+    parser.add_argument("--every", type=int, default=1, help="score sample frames whose index is divisible by N (5: the 20 with a RadarHD prediction)")
     parser.add_argument("--sim-frames", type=int, default=4, help="simulated raw ADC frames of the plumbing run (0: skip it)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated scene, trajectory and noise")
     parser.add_argument("--scene", default="corridor", help="simulator scene family")
@@ -31,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     """Run both parts, print the report."""
     options = {"model": args.model, "steps": args.steps, "samples": args.samples, "backend": args.backend,
                "dtype": args.dtype}
-    result = run_demo(args.out, options, sample_root=args.sample, sim_frames=args.sim_frames, seed=args.seed,
+    result = run_demo(args.out, options, sample_root=args.sample, every=args.every, sim_frames=args.sim_frames, seed=args.seed,
                       scene=args.scene, progress=not args.no_progress, log=lambda line: print(line, flush=True))
     print(format_demo_report(result))
     return 0

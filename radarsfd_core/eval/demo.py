@@ -135,12 +135,21 @@ def _summaries(frames: list[FrameId], scores: dict[str, list[FrameScore]]) -> Ev
 def score_real_sample(
     processor: FrameProcessor,
     sample_root: str | Path | None = None,
+    every: int = 1,
     warmup: int = WARMUP_FRAMES,
     progress: bool = False,
 ) -> RealSampleScores:
-    """Score the sample in ``sample_root`` (default: the shipped one) frame by frame (module docstring)."""
+    """Score the sample in ``sample_root`` (default: the shipped one) frame by frame (module docstring).
+
+    ``every`` keeps frame indices divisible by it, as ``radarsfd evaluate --every`` does (5: exactly
+    the frames RadarHD has a prediction for).
+    """
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise DatasetError(f"every: expected an integer >= 1, got {every!r}")
     root = shipped_sample_root() if sample_root is None else Path(sample_root)
-    pairs = sample_pairs(root)
+    pairs = [p for p in sample_pairs(root) if p.index % every == 0]
+    if not pairs:
+        raise DatasetError(f"every: no sample frame index is divisible by {every}")
     first_radar = load_png(pairs[0].radar_path, (N_RANGE, RADAR_AZ_BINS))
     for _ in range(warmup):
         processor.densify_bev(first_radar)
@@ -179,11 +188,12 @@ def run_real_sample(
     processor: FrameProcessor,
     out_dir: str | Path,
     sample_root: str | Path | None = None,
+    every: int = 1,
     progress: bool = True,
 ) -> RealSampleResult:
     """Part 1: score the sample and write its metrics, per-frame CSVs, CDFs and picture grid to ``out_dir``."""
     out = Path(out_dir)
-    scores = score_real_sample(processor, sample_root, progress=progress)
+    scores = score_real_sample(processor, sample_root, every=every, progress=progress)
     latency = latency_summary(scores.timings)
     backend, precision = _backend_and_precision(processor)
     all_frames_path = write_evaluation_outputs(
@@ -195,6 +205,7 @@ def run_real_sample(
         "all_frames": {"frames": len(scores.all_frames.frames), "methods": scores.all_frames.summary},
         "model": processor.model_name,
         "settings": dict(processor.settings._asdict(), backend=backend, precision=precision),
+        "every": every,
         "latency_ms": latency,
         "warmup_frames": WARMUP_FRAMES,
     }
@@ -227,7 +238,7 @@ def run_simulated_plumbing(
     out = Path(out_dir)
     input_bag, output_bag = out / "input_bag", out / "output_bag"
     summary = write_simulated_bag(input_bag, frames, seed, scene)
-    replay = replay_bag(input_bag, out, processor, write_bag=output_bag, grid_frames=2, progress=progress)
+    replay = replay_bag(input_bag, out, processor, write_bag=output_bag, grid_frames=0, progress=progress)
     return SimulatedRunResult(len(replay.evaluation.frames), summary.seconds, input_bag, output_bag,
                               _count_messages(output_bag), replay.latency_ms)
 
@@ -237,6 +248,7 @@ def run_demo(
     processor_options: Mapping[str, Any] | None = None,
     *,
     sample_root: str | Path | None = None,
+    every: int = 1,
     sim_frames: int = 4,
     seed: int = 0,
     scene: str = "corridor",
@@ -251,6 +263,8 @@ def run_demo(
     out = Path(out_dir)
     if sim_frames < 0:
         raise DatasetError(f"sim_frames: expected >= 0, got {sim_frames}")
+    if isinstance(every, bool) or not isinstance(every, int) or not 1 <= every <= 100:
+        raise DatasetError(f"every: expected an integer in [1, 100], got {every!r}")
     for part in ("real_sample", "simulated"):
         if (out / part).exists():
             raise DatasetError(f"--out: {out / part} exists from an earlier run; remove it or choose another --out")
@@ -264,7 +278,7 @@ def run_demo(
         f"precision {precision}, {threads} torch thread(s)")
     log("[1/2] real radar: the shipped RadarHD sample through FrameProcessor.densify_bev (the node's heatmap path)")
     t0 = time.perf_counter()
-    real = run_real_sample(processor, out / "real_sample", sample_root, progress=progress)
+    real = run_real_sample(processor, out / "real_sample", sample_root, every=every, progress=progress)
     log(f"      {len(real.scores.all_frames.frames)} frames in {time.perf_counter() - t0:.0f} s")
     simulated = None
     if sim_frames:
@@ -284,7 +298,7 @@ def _table(result: EvaluationResult) -> list[str]:
 def format_demo_report(result: DemoResult) -> str:
     """The demo's printed report: the real-sample tables and latency, then the labelled simulated run."""
     real = result.real
-    hd, every = real.scores.radarhd_frames, real.scores.all_frames
+    hd, scored = real.scores.radarhd_frames, real.scores.all_frames
     total, inference = real.latency_ms["total_ms"], real.latency_ms["inference_ms"]
     lines = [
         "",
@@ -294,8 +308,8 @@ def format_demo_report(result: DemoResult) -> str:
         f"{len(hd.frames)} frames with a RadarHD prediction (every method on the same frames):",
         *_table(hd),
         "",
-        f"all {len(every.frames)} sample frames:",
-        *_table(every),
+        f"all {len(scored.frames)} sample frames scored:",
+        *_table(scored),
         "",
         f"latency, radar BEV -> points + occupancy (FrameProcessor.densify_bev), median of {len(real.scores.timings)} "
         f"frames after {WARMUP_FRAMES} warm-up: {total['median']:.0f} ms (p95 {total['p95']:.0f}), model "

@@ -1,4 +1,4 @@
-"""bag_replay and the demo: a simulated bag through the node's per-frame code, scored, re-recorded."""
+"""bag_replay: a simulated bag through the node's per-frame code, scored, re-recorded."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from radarsfd_core.eval.replay import crop_lidar_radarhd, lidar_polar_image
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.bag_writer import NODE_OUTPUT_TOPICS
 from radarsfd_core.io.bags import iter_radar_lidar_pairs
-from radarsfd_ros import bag_replay, demo
+from radarsfd_ros import bag_replay
 
 THRESHOLD = 0.1
 SUMMARY_KEYS = {"cd_mean", "cd_median", "mhd_mean", "mhd_median"}
@@ -107,23 +107,3 @@ def test_bag_replay_frame_range_and_errors(sim_bag, tiny_model_dir, tmp_path, ca
         from radarsfd_core.eval.replay import replay_bag
 
         replay_bag(sim_bag, out, FrameProcessor(tiny_model_dir), write_bag=sim_bag, progress=False)
-
-
-def test_demo_runs_end_to_end_with_a_given_model(tiny_model_dir, tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert demo.main(["--out", str(out), "--frames", "2", "--model", str(tiny_model_dir), "--no-progress"]) == 0
-    printed = capsys.readouterr().out
-    for word in ("radarsfd", "cfar", "radar_input", "latency", "output_bag"):
-        assert word in printed
-    assert json.loads((out / "metrics.json").read_text())["frames"] == 2
-    assert (out / "frames.png").is_file() and (out / "output_bag").is_dir() and (out / "sim_bag").is_dir()
-    assert demo.main(["--out", str(out), "--frames", "2", "--model", str(tiny_model_dir)]) == 2  # refuses to overwrite
-    assert "exists" in capsys.readouterr().err
-
-
-def test_demo_without_shipped_model_says_so(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(demo, "default_model_dir", lambda: None)  # as before the lead ships models/radarsfd-cpu-s
-    assert demo.main(["--out", str(tmp_path / "d")]) == 2
-    err = capsys.readouterr().err
-    assert "no shipped model" in err and "radarsfd-cpu-s" in err and "--model" in err
-    assert not (tmp_path / "d").exists(), "must fail before simulating"
