@@ -80,7 +80,7 @@ class BagWriter:
 
         self.path = Path(path)
         if self.path.exists():
-            raise BagError(f"out: {self.path} exists already; refusing to overwrite")
+            raise BagError(f"bag {self.path}: exists already; refusing to overwrite")
         plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
         if storage not in plugins:
             raise BagError(f"storage: expected 'mcap' or 'sqlite3', got {storage!r}")
@@ -94,7 +94,7 @@ class BagWriter:
         try:
             self._writer.open()
         except Exception as exc:  # rosbags WriterError, OSError
-            raise BagError(f"out: cannot create bag {self.path}: {exc}") from None
+            raise BagError(f"bag {self.path}: cannot create: {exc}") from None
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
