@@ -8,7 +8,7 @@ Stages of :meth:`FrameProcessor.process_adc` (each timed, milliseconds, in :clas
     cube (chirp, rx, sample) complex64
       -> preprocess   radar_bev()                       uint8 (256, 64)  RadarHD R_*.png
       -> inference    InferenceBackend.__call__()       float (256, 512) bev, spread in [0, 1]  (ONNX Runtime or torch)
-      -> postprocess  threshold -> polar_uint8, points, intensity, occupancy
+      -> postprocess  postprocess.postprocess()          threshold -> polar_uint8, points, intensity, occupancy
 
 :meth:`FrameProcessor.densify_bev` starts at the radar BEV (a RadarHD PNG or a heatmap topic).
 
@@ -17,16 +17,9 @@ Conventions (geometry's, written once there): polar images have rows = range
 (y < 0); points are REP-103 (x forward, y left, z up) in the sensor frame, metres, z = 0 (the
 model sees a 2-D BEV). A BEV pixel strictly above the point threshold is a point.
 
-Confidence (the published ``intensity``): the ensemble mean times one minus the normalised
-ensemble spread, ``bev * (1 - spread / 0.5)`` clipped to [0, 1]. 0.5 is the largest standard
-deviation values in [0, 1] can have (half the samples 0, half 1), so a pixel the K samples
-agree on keeps its value and one they split on evenly gets 0. With K = 1 it is the BEV value.
-
-Occupancy: the BEV is mapped to a probability whose 0.5 sits at the point threshold
-(``0.5 * bev / thr`` below it, ``0.5 + 0.5 * (bev - thr) / (1 - thr)`` above, and at least
-:data:`OCCUPIED_MIN` on every point cell), then :func:`geometry.occupancy_from_polar` rasterises
-it: every cell holding a point reads occupied (> 50), every other cell in the field of view and
-range reads free-ish (<= 50), everything outside is unknown (-1).
+Confidence (the published ``intensity``) and occupancy are defined in :mod:`radarsfd_core.postprocess`.
+The occupancy grid's field of view defaults to the radar's (+-:data:`geometry.AZIMUTH_LIMIT_DEG`,
+what preprocessing keeps): cells it cannot see are unknown (-1), not free.
 """
 
 from __future__ import annotations
@@ -39,17 +32,16 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from radarsfd_core.defaults import resolve_model_dir
-from radarsfd_core.errors import ConfigError
+from radarsfd_core.errors import BevFormatError, ConfigError
 from radarsfd_core.model.backends import BACKENDS, InferenceBackend, check_backend, load_backend
 from radarsfd_core.model.precision import DEFAULT_PRECISION, PRECISIONS
+from radarsfd_core.postprocess import OCCUPIED_MIN, confidence_from_ensemble, occupancy_probability, postprocess
 from radarsfd_core.radar.geometry import (
-    LIDAR_AZ_BINS,
+    AZIMUTH_LIMIT_DEG,
     N_RANGE,
     RADAR_AZ_BINS,
     RANGE_MAX_M,
     OccupancyGridArray,
-    occupancy_from_polar,
-    polar_axes,
 )
 from radarsfd_core.radar.bev_input import check_radar_bev
 from radarsfd_core.radar.preprocess import LIGHT_THRESHOLD, radar_bev
@@ -79,10 +71,6 @@ DTYPES = PRECISIONS
 MAX_STEPS = 100
 MAX_SAMPLES = 32
 MAX_TORCH_THREADS = 64
-#: occupancy probability given at least to a cell holding a point (reads as 51 %, "occupied")
-OCCUPIED_MIN = 0.51
-#: the largest standard deviation of values in [0, 1]
-_MAX_SPREAD = 0.5
 
 
 class FrameSettings(NamedTuple):
@@ -120,21 +108,6 @@ class FrameResult(NamedTuple):
     occupancy: OccupancyGridArray  # int8 [rows = y, cols = x], origin = corner of cell (0, 0)
     timings: FrameTimings
     settings: FrameSettings  # what this frame was computed with
-
-
-def confidence_from_ensemble(bev: np.ndarray, spread: np.ndarray) -> np.ndarray:
-    """``bev * (1 - spread / 0.5)`` clipped to [0, 1], float32 (module docstring)."""
-    conf = np.asarray(bev, dtype=np.float32) * (1.0 - np.asarray(spread, dtype=np.float32) / _MAX_SPREAD)
-    return np.clip(conf, 0.0, 1.0).astype(np.float32, copy=False)
-
-
-def occupancy_probability(bev: np.ndarray, threshold: float) -> np.ndarray:
-    """Map BEV values to occupancy probability with 0.5 at ``threshold`` (module docstring)."""
-    bev = np.asarray(bev, dtype=np.float32)
-    above = bev > threshold
-    low = 0.5 * bev / threshold if threshold > 0 else np.zeros_like(bev)
-    high = np.maximum(0.5 + 0.5 * (bev - threshold) / (1.0 - threshold), OCCUPIED_MIN)
-    return np.clip(np.where(above, high, low), 0.0, 1.0).astype(np.float32)
 
 
 def _check_int(name: str, value: Any, lo: int, hi: int) -> int:
@@ -213,7 +186,7 @@ class FrameProcessor:
         light_threshold: float = LIGHT_THRESHOLD,
         occupancy_resolution_m: float = 0.05,
         occupancy_extent_m: float = RANGE_MAX_M,
-        field_of_view_deg: float = 180.0,
+        field_of_view_deg: float = 2 * AZIMUTH_LIMIT_DEG,
     ):
         self.radar_config = radar_config if radar_config is not None else default_radar_config()
         if not isinstance(self.radar_config, RadarConfig):
@@ -252,7 +225,6 @@ class FrameProcessor:
             field_of_view_deg=field_of_view_deg,
             torch_threads=0 if torch_threads is None else torch_threads,
         ))
-        self._ranges, self._azimuths = polar_axes(N_RANGE, LIDAR_AZ_BINS)
 
     # ------------------------------------------------------------------ settings
     @property
@@ -312,9 +284,32 @@ class FrameProcessor:
         as_uint8 = arr if arr.dtype == np.uint8 else np.rint(arr * 255.0).astype(np.uint8)
         return self._densify(arr, as_uint8, s, t0, 0.0)
 
-    def _densify(self, model_input: np.ndarray, radar_uint8: np.ndarray, s: FrameSettings, t0: float,
-                 preprocess_ms: float) -> FrameResult:
-        t1 = time.perf_counter()
+    def densify_bev_batch(self, radars: np.ndarray) -> list[FrameResult]:
+        """Radar BEVs ``(B, 256, 64)`` -> one :class:`FrameResult` each, in one model call where it can.
+
+        One batched call is made when sampling draws no noise (K = 1 from x_T = 0, or a regressor):
+        every frame then gets what :meth:`densify_bev` gives it (bit for bit with ONNX Runtime;
+        torch's batched convolutions may differ by ~1e-6). An ensemble seeds every frame's draws
+        with ``seed``, which one batched draw cannot, so it runs frame by frame. A frame's
+        ``inference_ms`` is its share of the batch call.
+        """
+        arr = np.asarray(radars)
+        if arr.ndim != 3 or len(arr) == 0:
+            raise BevFormatError(f"radars: expected a non-empty batch (B, {N_RANGE}, {RADAR_AZ_BINS}), got shape {arr.shape}")
+        s = self._settings
+        cfg = self.pipeline.config
+        if len(arr) == 1 or not (cfg.mode == "regressor" or (cfg.init_noise == "zero" and s.samples == 1)):
+            return [self.densify_bev(radar) for radar in arr]
+        t0 = time.perf_counter()
+        checked = [check_radar_bev(radar) for radar in arr]
+        as_uint8 = [a if a.dtype == np.uint8 else np.rint(a * 255.0).astype(np.uint8) for a in checked]
+        bev, spread, t1 = self._infer(np.stack(checked), s)
+        share_ms = (t1 - t0) * 1e3 / len(arr)
+        return [self._publish(u8, b, sp, s, 0.0, share_ms, time.perf_counter(), share_ms)
+                for u8, b, sp in zip(as_uint8, bev, spread)]
+
+    def _infer(self, model_input: np.ndarray, s: FrameSettings) -> tuple[np.ndarray, np.ndarray, float]:
+        """The model call in the configured threads: float32 bev, spread and the time it ended."""
         if s.torch_threads:
             import torch
 
@@ -323,30 +318,27 @@ class FrameProcessor:
         out = self.pipeline(model_input, steps=s.steps, samples=s.samples, seed=s.seed)
         bev = np.asarray(out.bev, dtype=np.float32)
         spread = np.asarray(out.spread, dtype=np.float32)
-        t2 = time.perf_counter()
+        return bev, spread, time.perf_counter()
 
-        mask = bev > s.point_threshold  # [256, 512]
-        polar_uint8 = np.where(mask, 255, 0).astype(np.uint8)
-        ri, ai = np.nonzero(mask)  # polar row-major order
-        r, a = self._ranges[ri], self._azimuths[ai]
-        points = np.zeros((len(ri), 3), dtype=np.float32)
-        points[:, 0] = r * np.cos(a)
-        points[:, 1] = r * np.sin(a)
-        intensity = confidence_from_ensemble(bev[ri, ai], spread[ri, ai])
-        occupancy = occupancy_from_polar(
-            occupancy_probability(bev, s.point_threshold),
-            resolution_m=s.occupancy_resolution_m,
-            extent_m=s.occupancy_extent_m,
-            field_of_view_deg=s.field_of_view_deg,
-        )
-        t3 = time.perf_counter()
+    def _densify(self, model_input: np.ndarray, radar_uint8: np.ndarray, s: FrameSettings, t0: float,
+                 preprocess_ms: float) -> FrameResult:
+        t1 = time.perf_counter()
+        bev, spread, t2 = self._infer(model_input, s)
+        return self._publish(radar_uint8, bev, spread, s, preprocess_ms, (t2 - t1) * 1e3, t2, (t2 - t0) * 1e3)
+
+    def _publish(self, radar_uint8: np.ndarray, bev: np.ndarray, spread: np.ndarray, s: FrameSettings,
+                 preprocess_ms: float, inference_ms: float, t_post: float, before_post_ms: float) -> FrameResult:
+        """Post-process one BEV into the :class:`FrameResult` (``t_post``: when post-processing began)."""
+        post = postprocess(bev, spread, s.point_threshold, s.occupancy_resolution_m, s.occupancy_extent_m,
+                           s.field_of_view_deg)
+        postprocess_ms = (time.perf_counter() - t_post) * 1e3
         timings = FrameTimings(
             preprocess_ms=preprocess_ms,
-            inference_ms=(t2 - t1) * 1e3,
-            postprocess_ms=(t3 - t2) * 1e3,
-            total_ms=(t3 - t0) * 1e3,
+            inference_ms=inference_ms,
+            postprocess_ms=postprocess_ms,
+            total_ms=before_post_ms + postprocess_ms,
         )
         return FrameResult(
-            radar_bev=radar_uint8, bev=bev, spread=spread, polar_uint8=polar_uint8, points=points,
-            intensity=intensity, occupancy=occupancy, timings=timings, settings=s,
+            radar_bev=radar_uint8, bev=bev, spread=spread, polar_uint8=post.polar_uint8, points=post.points,
+            intensity=post.intensity, occupancy=post.occupancy, timings=timings, settings=s,
         )

@@ -11,7 +11,8 @@ from radarsfd_core.defaults import default_model_dir, resolve_model_dir
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.backends import add_backend_arguments
 from radarsfd_core.eval.evaluate import (
-    Predictor,
+    BatchPredictor,
+    Method,
     evaluate_radarhd,
     format_table,
     parse_trajs,
@@ -36,17 +37,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     add_backend_arguments(parser)
+    parser.add_argument("--threads", type=int, default=0, help="model intra-op threads (default 0: the engine's)")
+    parser.add_argument("--batch-size", type=int, default=8, help="frames per model call (default 8)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="scoring processes (default: one per CPU; 0: score in this process)")
     parser.add_argument("--no-progress", action="store_true")
 
 
-def build_methods(args: argparse.Namespace) -> dict[str, Predictor]:
+def build_methods(args: argparse.Namespace) -> dict[str, Method]:
     """Predictors for the requested methods; the model loads once, here."""
     explicit = args.methods is not None
     names = [m.strip() for m in (args.methods or ",".join(METHODS)).split(",") if m.strip()]
     unknown = sorted(set(names) - set(METHODS))
     if unknown:
         raise ConfigError(f"--methods: unknown {unknown}, choose from {list(METHODS)}")
-    methods: dict[str, Predictor] = {}
+    methods: dict[str, Method] = {}
     if "radar_input" in names:
         methods["radar_input"] = lambda pair, radar: radar
     if "cfar" in names:
@@ -61,11 +66,14 @@ def build_methods(args: argparse.Namespace) -> dict[str, Predictor]:
                 print("note: no shipped model found and no --model given; skipping method radarsfd", file=sys.stderr)
                 return methods
             raise
-        from radarsfd_core.model.predict import polar_predictor
+        from radarsfd_core.frame_processing import FrameProcessor
 
-        predict = polar_predictor(model_dir, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device,
-                                  dtype=args.dtype, backend=args.backend)
-        methods["radarsfd"] = lambda pair, radar: predict(radar)
+        processor = FrameProcessor(model_dir, steps=args.steps, samples=args.samples, seed=args.seed,
+                                   backend=args.backend, device=args.device, dtype=args.dtype,
+                                   torch_threads=args.threads or None)
+        # the thresholded image the node publishes, one model call per batch
+        methods["radarsfd"] = BatchPredictor(
+            lambda pairs, radars: [r.polar_uint8 for r in processor.densify_bev_batch(radars)])
     return methods
 
 
@@ -81,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         every=args.every,
         save_predictions=args.save_predictions,
         progress=not args.no_progress,
+        batch_size=args.batch_size,
+        workers=args.workers,
     )
     settings = {"split": args.split, "trajs": args.trajs, "every": args.every, "model": str(args.model or default_model_dir())}
     write_evaluation_outputs(args.out, result, extra={"settings": settings}, title=f"RadarHD {args.split}")

@@ -9,14 +9,23 @@ Outputs of one evaluation directory (also written by ``bag_replay``)::
 All methods are scored on the same frames. On the RadarHD test split those are the frames
 RadarHD published predictions for (every 5th index from 40 on), so our numbers and
 theirs are comparable frame for frame.
+
+Speed: frames go through the methods in batches (a :class:`BatchPredictor`, the model, makes one
+call per batch) and are scored in worker processes (one thread each) while the next batch is
+predicted. Scoring is deterministic, so the scores do not depend on ``batch_size`` or ``workers``
+(``workers=0`` scores in this process). Figures: ``docs/evaluation.md``.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import multiprocessing
+import os
+import sys
+from collections import deque
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, NamedTuple, Sequence
+from typing import Callable, Iterable, Mapping, NamedTuple, Sequence, Union
 
 import numpy as np
 from PIL import Image
@@ -28,14 +37,16 @@ from radarsfd_core.io.datasets.radarhd import (
     load_png,
     radarhd_prediction_path,
 )
-from radarsfd_core.errors import DatasetError
+from radarsfd_core.errors import ConfigError, DatasetError
 from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
-from radarsfd_core.eval.metrics import FrameScore, plot_cdf, score_polar_pair, summarize
+from radarsfd_core.eval.metrics import FrameScore, plot_cdf, score_polar_predictions, summarize
 
 __all__ = [
+    "BatchPredictor",
     "EvaluationResult",
     "FrameId",
     "Predictor",
+    "default_workers",
     "evaluate_radarhd",
     "format_table",
     "parse_trajs",
@@ -46,6 +57,20 @@ __all__ = [
 
 #: A method: (pair, radar uint8 256 x 64) -> predicted polar uint8 image (256 x W).
 Predictor = Callable[[RadarHDPair, np.ndarray], np.ndarray]
+
+
+class BatchPredictor(NamedTuple):
+    """A method that predicts a whole batch in one call (a model, so its engine sees the batch).
+
+    ``predict(pairs, radars)``: ``radars`` uint8 ``(B, 256, 64)`` -> B polar uint8 images.
+    """
+
+    predict: Callable[[Sequence[RadarHDPair], np.ndarray], Sequence[np.ndarray]]
+
+
+Method = Union[Predictor, BatchPredictor]
+#: frames waiting to be scored per worker before prediction waits (bounds memory)
+_IN_FLIGHT_PER_WORKER = 8
 
 
 class FrameId(NamedTuple):
@@ -90,19 +115,38 @@ def radarhd_predictor(root: str | Path) -> Predictor:
     return predict
 
 
+def default_workers() -> int:
+    """Scoring processes by default: one per CPU this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def evaluate_radarhd(
     root: str | Path,
-    methods: Mapping[str, Predictor],
+    methods: Mapping[str, Method],
     split: str = "test",
     trajs: Iterable[int] | None = None,
     every: int = 1,
     include_radarhd: bool = True,
     save_predictions: str | Path | None = None,
     progress: bool = True,
+    batch_size: int = 8,
+    workers: int | None = None,
 ) -> EvaluationResult:
-    """Score ``methods`` (plus RadarHD's stored predictions where present) frame by frame."""
+    """Score ``methods`` (plus RadarHD's stored predictions where present) frame by frame.
+
+    ``batch_size`` frames are predicted together; ``workers`` processes score them (None: one
+    per CPU, 0: in this process). Neither changes a score.
+    """
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ConfigError(f"batch_size: expected an integer >= 1, got {batch_size!r}")
+    n_workers = default_workers() if workers is None else workers
+    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 0:
+        raise ConfigError(f"workers: expected an integer >= 0, got {workers!r}")
     pairs, has_radarhd = radarhd_frames(root, split, trajs, every)
-    all_methods = dict(methods)
+    all_methods: dict[str, Method] = dict(methods)
     if include_radarhd and has_radarhd:
         all_methods["radarhd"] = radarhd_predictor(root)
     scores: dict[str, list[FrameScore]] = {name: [] for name in all_methods}
@@ -110,18 +154,98 @@ def evaluate_radarhd(
     if save_dir:
         for name in all_methods:
             (save_dir / name).mkdir(parents=True, exist_ok=True)
-    for pair in tqdm(pairs, desc=f"evaluate {split}", unit="frame", disable=not progress):
-        radar = load_png(pair.radar_path, (N_RANGE, RADAR_AZ_BINS))
-        lidar = load_png(pair.lidar_path, (N_RANGE, LIDAR_AZ_BINS))
-        for name, predict in all_methods.items():
-            pred = np.asarray(predict(pair, radar))
-            if pred.dtype != np.uint8 or pred.ndim != 2 or pred.shape[0] != N_RANGE:
-                raise DatasetError(f"method {name}: expected a uint8 (256, W) polar image, got {pred.dtype} {pred.shape}")
-            scores[name].append(score_polar_pair(pred, lidar))
-            if save_dir:
-                Image.fromarray(pred).save(save_dir / name / f"{pair.traj}_{pair.index}.png")
+
+    def collect(frame_scores: dict[str, FrameScore]) -> None:
+        for name in all_methods:
+            scores[name].append(frame_scores[name])
+        bar.update(1)
+
+    with tqdm(total=len(pairs), desc=f"evaluate {split}", unit="frame", disable=not progress) as bar, \
+            _Scorer(n_workers) as scorer:
+        for start in range(0, len(pairs), batch_size):
+            batch = pairs[start:start + batch_size]
+            radars = np.stack([load_png(p.radar_path, (N_RANGE, RADAR_AZ_BINS)) for p in batch])
+            preds = {name: _predict_batch(name, method, batch, radars) for name, method in all_methods.items()}
+            for i, pair in enumerate(batch):
+                frame_preds = {name: preds[name][i] for name in all_methods}
+                if save_dir:
+                    for name, pred in frame_preds.items():
+                        Image.fromarray(pred).save(save_dir / name / f"{pair.traj}_{pair.index}.png")
+                scorer.submit(pair.lidar_path, frame_preds)
+            for frame_scores in scorer.finished():
+                collect(frame_scores)
+        for frame_scores in scorer.drain():
+            collect(frame_scores)
     frames = [FrameId(p.traj, p.index) for p in pairs]
     return EvaluationResult(frames, scores, {name: summarize(s) for name, s in scores.items()})
+
+
+def _predict_batch(name: str, method: Method, pairs: Sequence[RadarHDPair], radars: np.ndarray) -> list[np.ndarray]:
+    """One method's polar uint8 predictions of a batch, checked (DatasetError naming the method)."""
+    if isinstance(method, BatchPredictor):
+        preds = [np.asarray(p) for p in method.predict(pairs, radars)]
+        if len(preds) != len(pairs):
+            raise DatasetError(f"method {name}: returned {len(preds)} predictions for a batch of {len(pairs)}")
+    else:
+        preds = [np.asarray(method(pair, radar)) for pair, radar in zip(pairs, radars)]
+    for pred in preds:
+        if pred.dtype != np.uint8 or pred.ndim != 2 or pred.shape[0] != N_RANGE:
+            raise DatasetError(f"method {name}: expected a uint8 (256, W) polar image, got {pred.dtype} {pred.shape}")
+    return preds
+
+
+def _score_frame(lidar_path: Path, preds: dict[str, np.ndarray]) -> dict[str, FrameScore]:
+    """Score one frame's predictions against its lidar image (runs in a worker process)."""
+    return score_polar_predictions(preds, load_png(lidar_path, (N_RANGE, LIDAR_AZ_BINS)))
+
+
+def _init_worker() -> None:
+    """One thread per scoring process: the workers share the CPUs with each other and the model."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+class _Scorer:
+    """Scores frames in order, in ``workers`` spawned processes (0: here), with a bounded queue."""
+
+    def __init__(self, workers: int):
+        self._pool = None
+        self._pending: deque = deque()
+        self._limit = max(1, workers) * _IN_FLIGHT_PER_WORKER
+        if workers > 0:
+            # spawn, not fork: the parent runs ONNX Runtime / torch thread pools, which do not survive a fork
+            self._pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker)
+
+    def __enter__(self) -> "_Scorer":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            self._pool.terminate() if exc[0] is not None else self._pool.close()
+            self._pool.join()
+
+    def submit(self, lidar_path: Path, preds: dict[str, np.ndarray]) -> None:
+        if self._pool is None:
+            self._pending.append(_score_frame(lidar_path, preds))
+        else:
+            self._pending.append(self._pool.apply_async(_score_frame, (lidar_path, preds)))
+
+    def finished(self) -> Iterable[dict[str, FrameScore]]:
+        """Scores of the oldest frames that are done; waits while too many are queued."""
+        while self._pending:
+            head = self._pending[0]
+            if self._pool is not None and len(self._pending) <= self._limit and not head.ready():
+                return
+            self._pending.popleft()
+            yield head if self._pool is None else head.get()
+
+    def drain(self) -> Iterable[dict[str, FrameScore]]:
+        """All remaining scores, in submission order."""
+        while self._pending:
+            head = self._pending.popleft()
+            yield head if self._pool is None else head.get()
 
 
 def write_evaluation_outputs(

@@ -27,6 +27,7 @@ __all__ = [
     "plot_cdf",
     "polar_to_eval_points",
     "score_polar_pair",
+    "score_polar_predictions",
     "summarize",
 ]
 
@@ -42,11 +43,16 @@ class FrameScore(NamedTuple):
     n_gt: int  # points in the ground truth
 
 
-def chamfer_mhd(points_a: np.ndarray, points_b: np.ndarray) -> tuple[float, float]:
-    """Chamfer and modified Hausdorff distance between two (N, 2) clouds, metres."""
+def chamfer_mhd(points_a: np.ndarray, points_b: np.ndarray, tree_b: cKDTree | None = None) -> tuple[float, float]:
+    """Chamfer and modified Hausdorff distance between two (N, 2) clouds, metres.
+
+    ``tree_b``: a KD-tree already built on ``points_b`` (after the empty-cloud rule), so one
+    ground truth scored against several predictions is indexed once; the distances are exact
+    nearest-neighbour distances either way.
+    """
     a = points_a if len(points_a) else _EMPTY_CLOUD
     b = points_b if len(points_b) else _EMPTY_CLOUD
-    d_ab, _ = cKDTree(b).query(a, k=1)
+    d_ab, _ = (tree_b if tree_b is not None else cKDTree(b)).query(a, k=1)
     d_ba, _ = cKDTree(a).query(b, k=1)
     cd = 0.5 * float(np.mean(d_ab)) + 0.5 * float(np.mean(d_ba))
     mhd = max(float(np.median(d_ab)), float(np.median(d_ba)))
@@ -64,6 +70,18 @@ def score_polar_pair(pred_polar: np.ndarray, gt_polar: np.ndarray) -> FrameScore
     gt = polar_to_eval_points(gt_polar)
     cd, mhd = chamfer_mhd(pred, gt)
     return FrameScore(cd=cd, mhd=mhd, n_pred=len(pred), n_gt=len(gt))
+
+
+def score_polar_predictions(preds: Mapping[str, np.ndarray], gt_polar: np.ndarray) -> dict[str, FrameScore]:
+    """:func:`score_polar_pair` of every prediction against one lidar image (its points and tree made once)."""
+    gt = polar_to_eval_points(gt_polar)
+    tree = cKDTree(gt if len(gt) else _EMPTY_CLOUD)
+    scores = {}
+    for name, pred_polar in preds.items():
+        pred = polar_to_eval_points(pred_polar)
+        cd, mhd = chamfer_mhd(pred, gt, tree_b=tree)
+        scores[name] = FrameScore(cd=cd, mhd=mhd, n_pred=len(pred), n_gt=len(gt))
+    return scores
 
 
 def summarize(scores: Sequence[FrameScore]) -> dict[str, float]:

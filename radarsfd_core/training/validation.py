@@ -21,10 +21,11 @@ ValResult = dict[str, Any]
 def score_thresholds(preds: Sequence[np.ndarray], gts: Sequence[np.ndarray], thresholds: Sequence[float]) -> ValResult:
     """Per-threshold summaries; ``best`` = the threshold with the lowest CD mean and its figures."""
     from radarsfd_core.eval.metrics import score_polar_pair, summarize
+    from radarsfd_core.radar.geometry import polar_uint8
 
     per: dict[float, dict[str, float]] = {}
     for thr in thresholds:
-        scores = [score_polar_pair(np.where(p > thr, 255, 0).astype(np.uint8), g) for p, g in zip(preds, gts)]
+        scores = [score_polar_pair(polar_uint8(p, thr), g) for p, g in zip(preds, gts)]
         per[float(thr)] = summarize(scores)
     best_thr = min(per, key=lambda t: per[t]["cd_mean"])
     return dict(per_threshold=per, threshold=best_thr, **per[best_thr])
