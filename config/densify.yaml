@@ -11,6 +11,9 @@
     device: "cpu"               # cpu, cuda, cuda:N
     dtype: "auto"               # auto (bfloat16 only with native bf16: AMX / AVX512_BF16 / CUDA), float32 or bfloat16
     diagnostics_period_s: 1.0   # seconds between /diagnostics messages
+    input_timeout_s: 2.0        # /diagnostics says STALE after this many seconds without an input frame
+    input_type: "auto"          # auto: radar/adc (16SC2) + radar/iq when xwr_msgs is importable; image; xwr_iq
+    stamp_source: "auto"        # auto: header stamp, else arrival time; header; receive (never 0)
     # --- runtime ---
     steps: 0                    # DDIM steps, 0..100; 0 = the model's recommendation
     samples: 0                  # ensemble size K, 0..32; 0 = the model's (K > 1 gives a confidence spread)
@@ -20,6 +23,6 @@
     light_threshold: 0.05       # preprocessing: keep radar cells >= this fraction of the frame maximum (RadarHD)
     occupancy_resolution_m: 0.05
     occupancy_extent_m: 10.8    # grid covers x in [0, e], y in [-e, e]
-    field_of_view_deg: 180.0    # occupancy cells outside +-fov/2 are unknown (-1)
+    field_of_view_deg: 140.0    # occupancy cells outside +-fov/2 are unknown (-1); 140 = what the radar sees (|az| <= 70 deg)
     publish_bev: false          # also publish radarsfd/bev (32FC1 polar 256 x 512)
     frame_id: ""                # frame of the outputs; "" = the input's header.frame_id
