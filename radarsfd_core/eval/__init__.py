@@ -1,1 +1,2 @@
-"""Evaluation: the RadarHD scoring protocol (metrics), the evaluate command's library side, bag replay scoring."""
+"""Evaluation: the RadarHD protocol (metrics), scoring RadarHD data (evaluate), bags (replay), the demo,
+threshold calibration on validation, and pictures of scored frames (plots)."""

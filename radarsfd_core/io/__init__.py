@@ -1,1 +1,2 @@
-"""Input / output: ROS bags (read and write), message payloads, datasets on disk."""
+"""Input / output: message payload layouts (messages), reading bags (bags, raw_formats, stamps), writing
+bags (bag_writer), datasets on disk (datasets)."""
