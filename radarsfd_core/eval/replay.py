@@ -49,6 +49,7 @@ from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, po
 __all__ = [
     "LIDAR_Z_LIMIT_M",
     "METHODS",
+    "WARMUP_FRAMES",
     "ReplayResult",
     "crop_lidar_radarhd",
     "format_replay_report",
@@ -60,6 +61,8 @@ __all__ = [
 #: RadarHD keeps lidar points within this height of the lidar, metres
 LIDAR_Z_LIMIT_M = 0.3
 METHODS = ("radarsfd", "cfar", "radar_input")
+#: frames left out of the latency figures (lazy initialisation of the first call)
+WARMUP_FRAMES = 1
 _STAGES = ("preprocess_ms", "inference_ms", "postprocess_ms", "total_ms")
 
 
@@ -88,8 +91,11 @@ def lidar_polar_image(points_xyz: np.ndarray) -> np.ndarray:
     return points_to_polar_image(crop_lidar_radarhd(points_xyz), N_RANGE, LIDAR_AZ_BINS)
 
 
-def latency_summary(timings: list[dict[str, float]]) -> dict[str, dict[str, float]]:
-    """Per stage: mean, median, 95th percentile and max, milliseconds."""
+def latency_summary(timings: list[dict[str, float]], warmup: int = 0) -> dict[str, dict[str, float]]:
+    """Per stage: mean, median, 95th percentile and max, milliseconds, after the first ``warmup`` frames
+    (kept when nothing else is left): the first frames pay for lazy initialisation, not per-frame work."""
+    if len(timings) > warmup:
+        timings = timings[warmup:]
     out: dict[str, dict[str, float]] = {}
     for stage in _STAGES:
         values = np.array([t[stage] for t in timings], dtype=np.float64)
@@ -176,7 +182,7 @@ def replay_bag(
         raise BagError(f"bag {bag}: no radar frame paired with a lidar scan within {tolerance_s} s in the requested range")
 
     evaluation = EvaluationResult(frames, scores, {name: summarize(s) for name, s in scores.items()})
-    latency = latency_summary(timings)
+    latency = latency_summary(timings, warmup=WARMUP_FRAMES)
     s = processor.settings
     extra = {
         "bag": str(bag),
@@ -185,6 +191,7 @@ def replay_bag(
         "settings": dict(s._asdict(), radar_topic=radar_topic, lidar_topic=lidar_topic, tolerance_s=tolerance_s,
                          start=start, stop=stop, every=every),
         "latency_ms": latency,
+        "latency_warmup_frames": min(WARMUP_FRAMES, len(timings) - 1),
         "frames_skipped": skipped,
     }
     metrics_path = write_evaluation_outputs(out, evaluation, extra=extra, title=f"replay {bag.name}")
@@ -203,7 +210,8 @@ def format_replay_report(result: ReplayResult, processor: FrameProcessor) -> str
     s = processor.settings
     lines = [
         format_table(ev.summary, len(ev.frames)),
-        f"latency per frame (model {processor.model_name}, {s.steps} steps x {s.samples} samples): "
+        f"latency per frame after {WARMUP_FRAMES} warm-up frame (model {processor.model_name}, backend "
+        f"{processor.backend.name}, {processor.precision}, {s.steps} steps x {s.samples} samples): "
         f"median {total['median']:.0f} ms, p95 {total['p95']:.0f} ms, max {total['max']:.0f} ms",
         f"wrote {result.metrics_path}" + (f" and bag {result.bag_path}" if result.bag_path else ""),
     ]

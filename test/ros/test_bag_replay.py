@@ -10,7 +10,7 @@ import pytest
 
 from radarsfd_core.cli import main as radarsfd_main
 from radarsfd_core.errors import BagError
-from radarsfd_core.eval.replay import crop_lidar_radarhd, lidar_polar_image
+from radarsfd_core.eval.replay import crop_lidar_radarhd, latency_summary, lidar_polar_image
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.bag_writer import NODE_OUTPUT_TOPICS
 from radarsfd_core.io.bags import iter_radar_lidar_pairs
@@ -28,6 +28,14 @@ def test_crop_lidar_the_radarhd_way():
     assert img.shape == (256, 512) and img.dtype == np.uint8 and (img == 255).sum() == 2
 
 
+def test_latency_leaves_out_the_warm_up_frames():
+    stages = ("preprocess_ms", "inference_ms", "postprocess_ms", "total_ms")
+    timings = [dict.fromkeys(stages, v) for v in (900.0, 10.0, 30.0, 20.0)]
+    after = latency_summary(timings, warmup=1)["total_ms"]
+    assert (after["median"], after["max"], after["mean"]) == (20.0, 30.0, 20.0)
+    assert latency_summary(timings[:1], warmup=1)["total_ms"]["max"] == 900.0  # nothing else left: kept
+
+
 def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_dir, tmp_path, capsys):
     out, out_bag = tmp_path / "replay", tmp_path / "out_bag"
     # the ros2 run executable: the same library call as `radarsfd bag-replay`, ROS arguments dropped
@@ -36,7 +44,8 @@ def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_di
                           "--ros-args", "-p", "use_sim_time:=true"])
     assert rc == 0
     printed = capsys.readouterr().out
-    assert "radarsfd" in printed and "cfar" in printed and "radar_input" in printed and "latency" in printed
+    assert "radarsfd" in printed and "cfar" in printed and "radar_input" in printed
+    assert "after 1 warm-up frame" in printed and "backend torch" in printed and "median" in printed
 
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == 4 and set(metrics["methods"]) == {"radarsfd", "cfar", "radar_input"}
@@ -44,6 +53,7 @@ def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_di
         assert set(summary) == SUMMARY_KEYS and all(np.isfinite(v) and v >= 0 for v in summary.values())
     assert {"preprocess_ms", "inference_ms", "postprocess_ms", "total_ms"} <= set(metrics["latency_ms"])
     assert set(metrics["latency_ms"]["total_ms"]) == {"mean", "median", "p95", "max"}
+    assert metrics["latency_warmup_frames"] == 1
     assert metrics["settings"]["point_threshold"] == THRESHOLD and metrics["model"] == tiny_model_dir.name
     with open(out / "per_frame.csv") as fh:
         rows = list(csv.DictReader(fh))
