@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from pathlib import Path
 from contextlib import nullcontext
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
