@@ -7,7 +7,12 @@ sessions on one machine do not hear each other; discovery is limited to localhos
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
+import importlib.util
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)  # before rclpy.init, inherited by node processes
@@ -53,3 +58,68 @@ def sim_frames(sim_bag):
     from radarsfd_core.io.bags import iter_radar_lidar_pairs
 
     return list(iter_radar_lidar_pairs(sim_bag))
+
+
+# -- the real ROS 2 CLI and launch system (../shared/ros2) -------------------------------------
+REPO = Path(__file__).resolve().parents[2]
+SHARED_ROS2 = REPO.parent / "shared" / "ros2"
+#: interface packages built next to composition_interfaces (which launch_ros imports): tf2_msgs for
+#: the radar's static transform (tf2 is not on PyPI)
+INTERFACE_PACKAGES = [Path(__file__).resolve().parent / "interfaces" / "tf2_msgs"]
+INTERFACE_CACHE = REPO / "build" / "ros2_interfaces"
+
+
+def _tree_digest(paths: list[Path]) -> str:
+    h = hashlib.sha256(sys.version.encode())
+    for root in paths:
+        for f in sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]:
+            h.update(str(f.relative_to(root.parent)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def overlay_env(install: Path, env: dict[str, str] | None = None) -> dict[str, str]:
+    """What sourcing a colcon (isolated) ``install/setup.sh`` adds: prefix, Python and library paths."""
+    env = dict(os.environ if env is None else env)
+    for prefix in sorted(p for p in install.iterdir() if p.is_dir()):
+        for var, path in (("AMENT_PREFIX_PATH", prefix), ("LD_LIBRARY_PATH", prefix / "lib"),
+                          *(("PYTHONPATH", site) for site in (prefix / "lib").glob("python3*/site-packages"))):
+            env[var] = os.pathsep.join(x for x in (str(path), env.get(var, "")) if x)
+    return env
+
+
+@pytest.fixture(scope="session")
+def ros2_env() -> dict[str, str]:
+    """An environment with the real ``ros2`` CLI / launch and the interfaces they need (built once, cached).
+
+    Installs the wheels of ../shared/ros2 into this venv when they are missing and builds
+    composition_interfaces + tf2_msgs with its ``build_interfaces.sh`` into build/ros2_interfaces/
+    (keyed by the inputs; a file lock makes parallel sessions wait for one build).
+    """
+    if not (SHARED_ROS2 / "install.sh").is_file():
+        pytest.skip(f"{SHARED_ROS2} (the real ROS 2 CLI and launch wheels) is absent")
+    venv = Path(sys.prefix)
+    if importlib.util.find_spec("ros2cli") is None or not (venv / "bin" / "ros2").exists():
+        subprocess.run(["bash", str(SHARED_ROS2 / "install.sh"), str(venv)], check=True, capture_output=True,
+                       timeout=600)
+    key = _tree_digest([SHARED_ROS2 / "build_interfaces.sh", SHARED_ROS2 / "src" / "composition_interfaces",
+                        *INTERFACE_PACKAGES])
+    ws = INTERFACE_CACHE / key
+    INTERFACE_CACHE.mkdir(parents=True, exist_ok=True)
+    with open(INTERFACE_CACHE / "build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (ws / "complete").exists():
+            proc = subprocess.run(["bash", str(SHARED_ROS2 / "build_interfaces.sh"), str(venv), str(ws),
+                                   *map(str, INTERFACE_PACKAGES)], capture_output=True, text=True, timeout=1200)
+            assert proc.returncode == 0, f"build_interfaces.sh failed:\n{proc.stdout[-3000:]}{proc.stderr[-3000:]}"
+            (ws / "complete").write_text("ok\n")
+    env = overlay_env(ws / "install")
+    env["AMENT_PREFIX_PATH"] += os.pathsep + str(venv)  # message packages pip installed into the venv
+    env["PATH"] = f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}"
+    return env
+
+
+# -- the package built with colcon, once per run (test/packaging's fixture, reused) -----------
+from ros_testing import _packaging_module  # noqa: E402
+
+colcon_install = _packaging_module().colcon_install

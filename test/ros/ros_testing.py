@@ -14,8 +14,26 @@ from typing import Any, Callable
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
+
+
+def _packaging_module():
+    """test/packaging/test_colcon_build.py (the colcon build fixture and the installed environment), loaded once."""
+    import importlib.util
+
+    name = "radarsfd_packaging_helpers"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPO / "test" / "packaging" / "test_colcon_build.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules[name] = module
+    return sys.modules[name]
+
+
+def installed_env(install: Path) -> dict[str, str]:
+    """The environment `source install/setup.bash` gives for the colcon-built package."""
+    return _packaging_module().installed_env(install)
 #: seconds a node process may take to import torch and load the tiny model on the busy 2-core CPU
-NODE_START_TIMEOUT_S = 60.0
+NODE_START_TIMEOUT_S = 180.0
 
 
 # -- processes --------------------------------------------------------------------------------
