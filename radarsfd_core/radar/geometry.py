@@ -269,7 +269,13 @@ def occupancy_cell_max(values_flat: np.ndarray, lookup: OccupancyLookup) -> np.n
     ``values_flat`` is a polar image (or its ravel), float32.
     """
     flat = values_flat.reshape(-1)
-    return np.concatenate([flat.take(table).max(axis=0) for table in lookup.groups])
+    out = np.empty(len(lookup.cells), dtype=flat.dtype)
+    start = 0
+    for table in lookup.groups:
+        stop = start + table.shape[1]
+        np.max(flat.take(table), axis=0, out=out[start:stop])
+        start = stop
+    return out
 
 
 def occupancy_grid_from_cells(prob_cells: np.ndarray, lookup: OccupancyLookup) -> OccupancyGridArray:
