@@ -28,6 +28,12 @@ def test_crop_lidar_the_radarhd_way():
     assert img.shape == (256, 512) and img.dtype == np.uint8 and (img == 255).sum() == 2
 
 
+def test_the_ros_executable_is_the_same_call(capsys):
+    with pytest.raises(SystemExit) as done:
+        bag_replay.main(["--help", "--ros-args", "-r", "__node:=x"])
+    assert done.value.code == 0 and "radarsfd bag-replay" in capsys.readouterr().out
+
+
 def test_latency_leaves_out_the_warm_up_frames():
     stages = ("preprocess_ms", "inference_ms", "postprocess_ms", "total_ms")
     timings = [dict.fromkeys(stages, v) for v in (900.0, 10.0, 30.0, 20.0)]
