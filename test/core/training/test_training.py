@@ -166,6 +166,7 @@ def test_cli_reports_config_errors(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_paper_recipe_builds_and_runs_one_step_on_a_tiny_crop():
     """Marigold-size U-Net (random weights without a local Marigold dir), TAESD, concat, L1+SSIM."""
     cfg = load_config(CONFIG / "train_paper_recipe.yaml", DENOISER_DEFAULTS)
