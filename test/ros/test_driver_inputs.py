@@ -1,5 +1,5 @@
 """Live driver input end to end: xwr_msgs built from the driver's .msg files, a driver-side process
-publishing ``xwr_msgs/IQ`` frames with no stamp, the node answering them on the real runtime.
+publishing ``xwr_msgs/IQ`` frames with no stamp, the node answering them on the real runtime, its radar config following the driver's ChirpInfo.
 
 The same simulated frame sent as ``xwr_msgs/IQ`` (IIQQ packed by numpy here, not by the library)
 and as the 16SC2 carrier must give the same cloud; the unstamped IQ frame's outputs carry the
@@ -64,7 +64,7 @@ PUBLISHER = textwrap.dedent('''
     import numpy as np, rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import MultiArrayDimension
-    from xwr_msgs.msg import IQ
+    from xwr_msgs.msg import IQ, ChirpInfo
     cube = np.load(sys.argv[1])                      # (loop, tx, rx, sample) complex
     loops, n_tx, n_rx, n_s = cube.shape
     iiqq = np.empty((loops, n_tx, n_rx, n_s // 2, 4), np.int16)   # groups (Q0, Q1, I0, I1)
@@ -81,7 +81,11 @@ PUBLISHER = textwrap.dedent('''
         msg.iq.layout.dim.append(MultiArrayDimension(label=label, size=size, stride=int(np.prod(sizes[i:]))))
     msg.iq.data = iiqq.reshape(-1).tolist()
     msg.complete = True
+    info_pub = node.create_publisher(ChirpInfo, "/radar/info", 10)
+    info = ChirpInfo(frequency=77.0, idle_time=10.0, adc_start_time=6.0, ramp_end_time=63.14, tx_start_time=0.0,
+                     freq_slope=63.343, adc_samples=n_s, sample_rate=9121, frame_length=loops)  # the RadarHD chirp
     while rclpy.ok():
+        info_pub.publish(info)
         pub.publish(msg)
         rclpy.spin_once(node, timeout_sec=0.5)
 ''')
@@ -106,12 +110,13 @@ def test_node_answers_unstamped_xwr_iq_frames_like_the_carrier(xwr_msgs_ws, rclp
         probe.subscribe(PointCloud2, "radarsfd/points", POINTS_QOS)
         adc = probe.node.create_publisher(Image, "/radar/adc", QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE))
         probe.spin_until(lambda: adc.get_subscription_count() > 0, NODE_START_TIMEOUT_S, "the node's radar/adc", node)
-        header = Header(frame_id="radar")
+        header = Header(frame_id="drv_e2e_carrier")
         header.stamp.sec = 77
         probe.spin_until(lambda: (adc.publish(image_from_cube(cube, header)),
-                                  any(m.header.stamp.sec == 77 for m in probe.messages("radarsfd/points")))[1],
+                                  any(m.header.frame_id == "drv_e2e_carrier" for m in probe.messages("radarsfd/points")))[1],
                          60, "points of the 16SC2 frame", node)
-        from_carrier = next(m for m in probe.messages("radarsfd/points") if m.header.stamp.sec == 77)
+        from_carrier = next(m for m in probe.messages("radarsfd/points") if m.header.frame_id == "drv_e2e_carrier")
+        assert from_carrier.header.stamp.sec == 77
 
         driver = NodeProcess(sourced(xwr_msgs_ws, [sys.executable, "-c", PUBLISHER, str(tmp_path / "frame.npy")]),
                              tmp_path / "driver.log")
@@ -124,6 +129,8 @@ def test_node_answers_unstamped_xwr_iq_frames_like_the_carrier(xwr_msgs_ws, rclp
         for field in ("x", "y", "intensity"):
             np.testing.assert_array_equal(a[field], b[field])
         assert "subscribing to radar/iq" in node.log()
+        probe.spin_until(lambda: "radar config from radar/info" in node.log(), 30, "the config from ChirpInfo", node)
+        assert "3 tx x 64 loops x 4 rx x 512 samples, slope 63.343 MHz/us" in node.log()
     finally:
         if driver is not None:
             driver.stop()
@@ -141,7 +148,9 @@ def test_xwr_iq_without_the_package_refuses_to_start(rclpy_context, tiny_model_d
     node.stop()
 
 
-def test_unstamped_carrier_frames_get_the_arrival_time_or_are_refused(rclpy_context, tiny_model_dir, sim_frames, tmp_path):
+@pytest.mark.parametrize("policy", ["auto", "header"])
+def test_unstamped_carrier_frames_get_the_arrival_time_or_are_refused(policy, rclpy_context, tiny_model_dir, sim_frames,
+                                                                      tmp_path):
     """stamp_source auto: a 16SC2 frame with header stamp 0 is published with the node's clock, not 0;
     stamp_source header: the same frame is refused and counted."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -149,31 +158,30 @@ def test_unstamped_carrier_frames_get_the_arrival_time_or_are_refused(rclpy_cont
     from radarsfd_ros.densify_node import DIAGNOSTICS_QOS
     from ros_testing import diagnostics_values
 
-    cube = sim_frames[0].cube
+    frame_id = f"stamp_test_{policy}"  # only this test's outputs carry it
     reliable = {"qos_overrides./radar/adc.subscription.reliability": "reliable"}
-    for policy in ("auto", "header"):
-        argv = node_argv(*params(model_dir=tiny_model_dir, point_threshold=THRESHOLD, samples=1, torch_threads=1,
-                                 stamp_source=policy, diagnostics_period_s=0.2, **reliable))
-        node = NodeProcess(argv, tmp_path / f"node_{policy}.log")
-        probe = Probe(f"stamp_probe_{policy}")
-        try:
-            probe.subscribe(PointCloud2, "radarsfd/points", POINTS_QOS)
-            probe.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-            adc = probe.node.create_publisher(Image, "/radar/adc", QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE))
-            probe.spin_until(lambda: adc.get_subscription_count() > 0, NODE_START_TIMEOUT_S, "the node's radar/adc", node)
-            msg = image_from_cube(cube, Header(frame_id="radar"))  # stamp 0
-            if policy == "auto":
-                probe.spin_until(lambda: (adc.publish(msg), bool(probe.messages("radarsfd/points")))[1], 60,
-                                 "points of the unstamped frame", node)
-                assert all(m.header.stamp.sec > 0 for m in probe.messages("radarsfd/points"))
-            else:
-                def refused() -> bool:
-                    adc.publish(msg)
-                    values = [diagnostics_values(m) for m in probe.messages("/diagnostics")]
-                    return any(int(v.get("frames_rejected.radar/adc", 0)) > 0 for v in values)
-                probe.spin_until(refused, 60, "the unstamped frame refused", node)
-                assert not probe.messages("radarsfd/points")
-                assert "header stamp is 0" in node.log()
-        finally:
-            probe.destroy()
-            assert node.stop() == 0, node.log()[-2000:]
+    argv = node_argv(*params(model_dir=tiny_model_dir, point_threshold=THRESHOLD, samples=1, torch_threads=1,
+                             stamp_source=policy, diagnostics_period_s=0.2, **reliable))
+    node = NodeProcess(argv, tmp_path / "node.log")
+    probe = Probe(f"stamp_probe_{policy}")
+    try:
+        probe.subscribe(PointCloud2, "radarsfd/points", POINTS_QOS)
+        probe.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        adc = probe.node.create_publisher(Image, "/radar/adc", QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE))
+        probe.spin_until(lambda: adc.get_subscription_count() > 0, NODE_START_TIMEOUT_S, "the node's radar/adc", node)
+        msg = image_from_cube(sim_frames[0].cube, Header(frame_id=frame_id))  # stamp 0
+        ours = lambda: [m for m in probe.messages("radarsfd/points") if m.header.frame_id == frame_id]  # noqa: E731
+        if policy == "auto":
+            probe.spin_until(lambda: (adc.publish(msg), bool(ours()))[1], 60, "points of the unstamped frame", node)
+            assert all(m.header.stamp.sec > 0 for m in ours()), [m.header.stamp for m in ours()]
+        else:
+            def refused() -> bool:
+                adc.publish(msg)
+                values = [diagnostics_values(m) for m in probe.messages("/diagnostics")]
+                return any(int(v.get("frames_rejected.radar/adc", 0)) > 0 for v in values)
+            probe.spin_until(refused, 60, "the unstamped frame refused", node)
+            assert not ours()
+            assert "header stamp is 0" in node.log()
+    finally:
+        probe.destroy()
+        assert node.stop() == 0, node.log()[-2000:]
