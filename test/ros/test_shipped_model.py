@@ -1,52 +1,95 @@
-"""The shipped model through the live node: the points match the frame's lidar truth (skips without it)."""
+"""The shipped model through the live node on real radar: the node's outputs for the shipped RadarHD sample hold
+the model card's figures and beat RadarHD and the radar input on the same frames.
+
+The 20 sample frames with a RadarHD prediction go in on ``radar/heatmap`` (mono8, as RadarHD's ``R_*.png``);
+the node's ``radarsfd/bev`` (32FC1) is thresholded at the model's ``point_threshold`` (the rule restated here,
+independently of the product code) and scored with the RadarHD protocol; ``radarsfd/points`` must carry exactly
+those pixels. Recorded figures: ``models/radarsfd-cpu-s/demo_sample_metrics.json``.
+"""
 
 from __future__ import annotations
+
+import contextlib
+import json
+import time
 
 import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image, PointCloud2
-
-from radarsfd_core.defaults import default_model_dir
-from radarsfd_core.eval.metrics import chamfer_mhd
-from radarsfd_core.eval.replay import crop_lidar_radarhd
-from radarsfd_ros.conversions import image_from_cube
-from radarsfd_ros.densify_node import POINTS_QOS
-from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, node_argv, params, read_cloud, stamp_key
 from std_msgs.msg import Header
 
-#: accuracy bound on simulated frames, metres; the RadarSFD paper reaches CD 0.35 on real data,
-#: the radar input itself scores about 0.55 (RadarHD) - a working model must stay well inside 1 m
-MAX_CD_M = 1.0
+from radarsfd_core.defaults import default_model_dir
+from radarsfd_core.eval.metrics import score_polar_pair, summarize
+from radarsfd_core.eval.real_sample import sample_pairs
+from radarsfd_core.io.datasets.radarhd import load_png
+from radarsfd_ros.densify_node import BEV_QOS, POINTS_QOS
+from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, node_argv, params, read_cloud, stamp_key
+
+#: as the core gate (test/core/eval/test_shipped_model_on_demo_sample.py): precision / backend spread is below it
+MEAN_TOLERANCE_M = 0.01
+KEYS = ("cd_mean", "cd_median", "mhd_mean", "mhd_median")
 
 pytestmark = [
     pytest.mark.slow,
-    pytest.mark.skipif(default_model_dir() is None, reason="no shipped model (models/radarsfd-cpu-s) installed yet"),
+    pytest.mark.skipif(default_model_dir() is None, reason="no shipped model (models/radarsfd-cpu-s) installed"),
 ]
 
 
-def test_shipped_model_points_match_lidar_truth(rclpy_context, sim_frames, tmp_path):
-    node = NodeProcess(node_argv(*params(torch_threads=1, **{
-        "qos_overrides./radar/adc.subscription.reliability": "reliable"})), tmp_path / "node.log")
+def _mono8(radar: np.ndarray, header: Header) -> Image:
+    """A RadarHD radar image as a sensor_msgs/Image, built field by field."""
+    return Image(header=header, height=radar.shape[0], width=radar.shape[1], encoding="mono8", is_bigendian=0,
+                 step=radar.shape[1], data=radar.astype(np.uint8).tobytes())
+
+
+def test_shipped_model_through_the_node_on_real_frames(rclpy_context, tmp_path):
+    model_dir = default_model_dir()
+    recorded = json.loads((model_dir / "demo_sample_metrics.json").read_text())["methods"]
+    threshold = json.loads((model_dir / "pipeline_config.json").read_text())["point_threshold"]
+    pairs = [p for p in sample_pairs() if p.index % 5 == 0]
+    node = NodeProcess(node_argv(*params(torch_threads=1, publish_bev=True, **{
+        "qos_overrides./radar/heatmap.subscription.reliability": "reliable"})), tmp_path / "node.log")
     probe = Probe("shipped_probe")
     try:
         probe.subscribe(PointCloud2, "radarsfd/points", POINTS_QOS)
-        pub = probe.node.create_publisher(Image, "radar/adc", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
+        probe.subscribe(Image, "radarsfd/bev", BEV_QOS)
+        pub = probe.node.create_publisher(Image, "radar/heatmap", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
         probe.spin_until(lambda: pub.get_subscription_count() > 0, NODE_START_TIMEOUT_S * 2, "the node", node)
-        scores = []
-        for i, frame in enumerate(sim_frames):
+        ours, radar_input = [], []
+        for i, pair in enumerate(pairs):
+            radar, lidar = load_png(pair.radar_path), load_png(pair.lidar_path)
             header = Header(frame_id="radar")
-            header.stamp.sec = 500 + i
-            pub.publish(image_from_cube(frame.cube, header))
+            header.stamp.sec = 700 + i
             key = stamp_key(header.stamp)
-            probe.spin_until(lambda: any(stamp_key(m.header.stamp) == key for m in probe.messages("radarsfd/points")),
-                             120, f"frame {i}", node)
-            cloud = next(m for m in probe.messages("radarsfd/points") if stamp_key(m.header.stamp) == key)
-            c = read_cloud(cloud)
-            pred = np.stack([c["x"], c["y"]], 1)
-            scores.append(chamfer_mhd(pred, crop_lidar_radarhd(frame.lidar_points)))
-        cd = float(np.mean([s[0] for s in scores]))
-        assert cd < MAX_CD_M, f"shipped model: mean CD {cd:.3f} m over {len(scores)} simulated frames"
+
+            def arrived(topic: str):
+                return next((m for m in probe.messages(topic) if stamp_key(m.header.stamp) == key), None)
+
+            def both() -> bool:
+                return arrived("radarsfd/points") is not None and arrived("radarsfd/bev") is not None
+
+            # resent until answered: a frame that arrives while the node still loads its model is dropped
+            deadline = time.monotonic() + 180
+            while not both() and time.monotonic() < deadline:
+                assert node.alive(), f"the node exited\n{node.log()[-3000:]}"
+                pub.publish(_mono8(radar, header))
+                with contextlib.suppress(AssertionError):
+                    probe.spin_until(both, 10, f"frame {pair.index}", node)
+            assert both(), f"no output for frame {pair.index} within 180 s\n{node.log()[-3000:]}"
+            bev_msg, cloud = arrived("radarsfd/bev"), arrived("radarsfd/points")
+            assert (bev_msg.encoding, bev_msg.height, bev_msg.width) == ("32FC1", 256, 512)
+            bev = np.frombuffer(bytes(bev_msg.data), dtype="<f4").reshape(256, 512)
+            polar = np.where(bev > threshold, 255, 0).astype(np.uint8)
+            assert len(read_cloud(cloud)["x"]) == int((polar > 0).sum()), "points must be the BEV pixels above the threshold"
+            ours.append(score_polar_pair(polar, lidar))
+            radar_input.append(score_polar_pair(radar, lidar))
+        ours_s, radar_s = summarize(ours), summarize(radar_input)
+        for k in KEYS:
+            assert radar_s[k] == pytest.approx(recorded["radar_input"][k], abs=1e-9), k  # the same frames as recorded
+        for k in ("cd_mean", "mhd_mean"):
+            assert abs(ours_s[k] - recorded["radarsfd"][k]) <= MEAN_TOLERANCE_M, (k, ours_s[k], recorded["radarsfd"][k])
+        for k in KEYS:
+            assert ours_s[k] < recorded["radarhd"][k] and ours_s[k] < radar_s[k], (k, ours_s, recorded["radarhd"], radar_s)
     finally:
         probe.destroy()
         node.stop()
