@@ -16,7 +16,8 @@ One run reports:
 - the compiled default with K = 4 and with 4 DDIM steps;
 - the ONNX Runtime graph per stage: radar encode, U-Net, decode (the multi-step graphs, one call each);
 - RadarHD's 17.5 M-parameter network (rebuilt, random weights, ``benchmarks/radarhd_net.py``) in
-  float32 on one 41-frame stack;
+  float32 on one 41-frame stack, alternating with frames of the compiled default (the ratio is
+  taken within that loop);
 - the issue's bars: compiled >= 3x faster than torch eager fp32, >= 25x faster than RadarHD's
   network, <= 50 ms median end to end.
 """
@@ -98,18 +99,23 @@ def bench_ort_stages(proc: FrameProcessor, cubes: list[np.ndarray], repeats: int
     return out
 
 
-def bench_radarhd(frames: int) -> dict[str, float]:
-    """RadarHD's network in float32 on one 41-frame stack, like our model on one frame."""
+def bench_radarhd(frames: int, compiled: FrameProcessor, cubes: list[np.ndarray]) -> dict[str, object]:
+    """RadarHD's network in float32 on one 41-frame stack, alternating with the compiled default's
+    end-to-end frames, so the ratio of the two is taken under the same contention."""
     net = RadarHDNet().eval().to(memory_format=torch.channels_last)
     x = torch.rand(1, HISTORY_FRAMES, 256, 64).contiguous(memory_format=torch.channels_last)
-    times = []
+    times, ours = [], []
     with torch.no_grad():
         for i in range(WARMUP + frames):
             t0 = time.perf_counter()
             net(x)
+            t_net = (time.perf_counter() - t0) * 1e3
+            t_ours = compiled.process_adc(cubes[i % len(cubes)]).timings.total_ms
             if i >= WARMUP:
-                times.append((time.perf_counter() - t0) * 1e3)
-    return _stats(times) | {"parameters_M": sum(p.numel() for p in net.parameters()) / 1e6}
+                times.append(t_net)
+                ours.append(t_ours)
+    return _stats(times) | {"parameters_M": sum(p.numel() for p in net.parameters()) / 1e6,
+                            "compiled_default_same_loop": _stats(ours)}
 
 
 def _line(name: str, s: dict) -> str:
@@ -164,7 +170,7 @@ def main() -> None:
     compiled.update(steps=1)
     if compiled.backend.name == "onnxruntime":
         report["onnxruntime_stages"] = bench_ort_stages(compiled, cubes, max(10, args.frames // 2))
-    report["radarhd_net_fp32"] = bench_radarhd(args.radarhd_frames)
+    report["radarhd_net_fp32"] = bench_radarhd(args.radarhd_frames, compiled, cubes)
     report["load_average_after"] = os.getloadavg()
     report["peak_rss_mb"] = _peak_rss_mb()
 
@@ -176,10 +182,10 @@ def main() -> None:
     report["bars"] = {
         "speedup_vs_torch_eager_fp32_end_to_end": eager / comp,
         "speedup_vs_torch_eager_fp32_model": main_runs["torch_eager_fp32"]["inference"]["median_ms"] / comp_model,
-        "speedup_vs_radarhd_net_fp32_end_to_end": radarhd / comp,
+        "speedup_vs_radarhd_net_fp32_end_to_end": radarhd / report["radarhd_net_fp32"]["compiled_default_same_loop"]["median_ms"],
         "end_to_end_median_ms": comp,
         "pass_3x": eager / comp >= 3.0,
-        "pass_25x_radarhd": radarhd / comp >= 25.0,
+        "pass_25x_radarhd": radarhd / report["radarhd_net_fp32"]["compiled_default_same_loop"]["median_ms"] >= 25.0,
         "pass_50ms": comp <= 50.0,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/bench_model.py                          # shipped architecture, random weights
     .venv/bin/python benchmarks/bench_model.py --pipeline runs/cpu_default/best --json out/bench_model.json
     .venv/bin/python benchmarks/bench_model.py --steps 1 4 --samples 1 4 --dtypes float32 bfloat16 --repeats 20
+    .venv/bin/python benchmarks/bench_model.py --pipeline models/radarsfd-cpu-s --backends torch onnxruntime
 
 Weights do not change the latency, so without ``--pipeline`` a random pipeline of the shipped
 architecture (``bev_cpu`` autoencoder, ``cpu_small`` U-Net, concat, resize_latent) is timed.
@@ -10,13 +11,17 @@ Per-stage times call the same functions as ``RadarSFDPipeline.__call__``; "end_t
 ``pipe(radar)`` call plus ``pipe.points``. Peak memory is the process's peak RSS
 (``resource.getrusage``) after each configuration, and tracemalloc's peak of Python allocations.
 Median over ``--repeats`` runs after ``--warmup`` runs, milliseconds.
+
+``--backends onnxruntime`` (with a ``--pipeline`` holding exported graphs, ``radarsfd export``)
+adds rows of the ONNX Runtime backend: its encode / U-Net step / decode graphs one call each, and
+"end_to_end" through the backend (the single-step graph for 1 step). dtype reads ``float32``
+there: the graphs are float32 whatever ``--dtypes`` says.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import platform
 import resource
 import statistics
 import time
@@ -83,6 +88,35 @@ def bench_config(pipe, radar: np.ndarray, steps: int, k: int, warmup: int, repea
     return res
 
 
+def bench_onnxruntime(pipeline_dir: str, radar: np.ndarray, steps: int, k: int, warmup: int, repeats: int,
+                      threads: int) -> dict:
+    """The ONNX Runtime backend: per-graph stage times and the backend's end-to-end call."""
+    from radarsfd_core.model.backends.onnxruntime_backend import OnnxRuntimeBackend
+    from radarsfd_core.radar.geometry import polar_image_to_points, polar_uint8
+
+    backend = OnnxRuntimeBackend(pipeline_dir, threads=threads)
+    x_in = (radar.astype(np.float32) / 255.0)[None, None]
+    res: dict[str, float] = {"check_inputs": float("nan")}
+    enc = backend.session("encode")
+    res["encode_radar"] = _time(lambda: enc.run(None, {"radar": x_in}), warmup, repeats)
+    rz = np.repeat(enc.run(None, {"radar": x_in})[0], k, axis=0)
+    x = np.random.default_rng(0).standard_normal((k, 4, 32, 64)).astype(np.float32)
+    t = np.full((k,), 999, np.int64)
+    unet = backend.session("unet_step")
+    res["unet_step"] = _time(lambda: unet.run(None, {"radar_z": rz, "sample": x, "timestep": t}), warmup, repeats)
+    res["denoise_total"] = res["unet_step"] * steps
+    dec = backend.session("decode")
+    res["decode"] = _time(lambda: dec.run(None, {"latent": x}), warmup, repeats)
+    thr = backend.config.point_threshold
+    bev = backend(radar, steps=steps, samples=k, seed=0).bev
+    res["points"] = _time(lambda: polar_image_to_points(polar_uint8(bev, thr), 127), warmup, repeats)
+    res["end_to_end"] = _time(lambda: polar_image_to_points(
+        polar_uint8(backend(radar, steps=steps, samples=k, seed=0).bev, thr), 127), warmup, repeats)
+    res["tracemalloc_peak_mb"] = float("nan")
+    res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return res
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pipeline", default=None, help="RadarSFDPipeline dir (default: random shipped architecture)")
@@ -93,6 +127,8 @@ def main() -> int:
     ap.add_argument("--samples", type=int, nargs="+", default=[1, 4])
     ap.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--backends", nargs="+", default=["torch"], choices=["torch", "onnxruntime"],
+                    help="onnxruntime needs --pipeline with exported graphs")
     ap.add_argument("--warmup", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--json", default=None, help="write results here")
@@ -102,7 +138,17 @@ def main() -> int:
 
     radar = np.random.default_rng(0).integers(0, 256, (256, 64), dtype=np.uint8)
     rows = []
-    for dtype in args.dtypes:
+    if "onnxruntime" in args.backends:
+        if not args.pipeline:
+            ap.error("--backends onnxruntime needs --pipeline DIR with exported graphs (radarsfd export DIR)")
+        for steps in args.steps:
+            for k in args.samples:
+                r = bench_onnxruntime(args.pipeline, radar, steps, k, args.warmup, args.repeats, args.threads)
+                rows.append(dict(backend="onnxruntime", dtype="float32", steps=steps, samples=k, **r))
+                print(f"onnxruntime float32 steps={steps:<3d} K={k:<2d} " + " ".join(
+                    f"{name}={r[name]:.1f}" for name in ("encode_radar", "unet_step", "decode", "points", "end_to_end")),
+                    flush=True)
+    for dtype in args.dtypes if "torch" in args.backends else []:
         if args.pipeline:
             pipe = RadarSFDPipeline.from_pretrained(args.pipeline, dtype=dtype)
         else:
@@ -110,15 +156,19 @@ def main() -> int:
         for steps in args.steps:
             for k in args.samples:
                 r = bench_config(pipe, radar, steps, k, args.warmup, args.repeats)
-                rows.append(dict(dtype=dtype, steps=steps, samples=k, **r))
+                rows.append(dict(backend="torch", dtype=dtype, steps=steps, samples=k, **r))
                 print(f"{dtype:9s} steps={steps:<3d} K={k:<2d} " + " ".join(
                     f"{name}={r[name]:.1f}" for name in ("encode_radar", "unet_step", "decode", "points", "end_to_end")),
                     flush=True)
+    from radarsfd_core.model.precision import cpu_model_name
+
+    if "torch" not in args.backends:
+        pipe = RadarSFDPipeline.from_pretrained(args.pipeline)
     n_params = {name: sum(p.numel() for p in m.parameters()) for name, m in pipe.components.items()}
     meta = dict(pipeline=args.pipeline or f"random {args.ae_preset}+{args.unet_preset}", alignment=pipe.config.alignment,
-                threads=args.threads, torch=torch.__version__, cpu=platform.processor() or platform.machine(),
+                threads=args.threads, torch=torch.__version__, cpu=cpu_model_name(),
                 params=n_params, repeats=args.repeats, unit="ms")
-    header = ["dtype", "steps", "samples", "check_inputs", "encode_radar", "unet_step", "denoise_total", "decode",
+    header = ["backend", "dtype", "steps", "samples", "check_inputs", "encode_radar", "unet_step", "denoise_total", "decode",
               "points", "end_to_end", "peak_rss_mb"]
     print("\n| " + " | ".join(header) + " |\n|" + "---|" * len(header))
     for r in rows:

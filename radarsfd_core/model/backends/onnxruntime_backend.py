@@ -101,6 +101,10 @@ class OnnxRuntimeBackend(InferenceBackend):
             so = self._ort.SessionOptions()
             so.intra_op_num_threads = self._threads
             so.inter_op_num_threads = 1
+            # no busy-waiting between operators: when other processes compete for the cores (the normal
+            # state of a robot computer) spinning threads take CPU time from the working one
+            # (docs/inference.md, measured 1.5x slower with 2 spinning threads under contention)
+            so.add_session_config_entry("session.intra_op.allow_spinning", "0")
             so.graph_optimization_level = self._ort.GraphOptimizationLevel.ORT_ENABLE_ALL
             path = self.manifest.graphs[name]
             try:

@@ -4,6 +4,7 @@ missing / corrupt / stale graphs, precision auto-selection, and the CUDA path wh
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import warnings
 from pathlib import Path
@@ -140,7 +141,7 @@ def test_auto_uses_onnxruntime_when_graphs_are_valid():
 @pytest.mark.parametrize("damage, message", [
     ("no_manifest", "no onnx_manifest.json"),
     ("no_graph", "missing"),
-    ("corrupt_graph", "corrupt"),
+    ("corrupt_graph", "corrupt \\(sha256 differs"),
     ("garbage_manifest", "not valid JSON"),
 ])
 def test_missing_or_corrupt_graph(shipped_copy, damage, message):
@@ -159,7 +160,7 @@ def test_missing_or_corrupt_graph(shipped_copy, damage, message):
         load_backend(shipped_copy, "onnxruntime")
     backend, fallbacks = _load_auto(shipped_copy)
     assert backend.name == "torch" and len(fallbacks) == 1
-    assert message in str(fallbacks[0].message) and message in backend.fallback_reason
+    assert re.search(message, str(fallbacks[0].message)) and re.search(message, backend.fallback_reason)
 
 
 def test_stale_graph_after_a_weight_byte_changes(shipped_copy):
