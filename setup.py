@@ -27,6 +27,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config", glob("config/*.xml")),  # Fast DDS profile for large ADC frames
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/rviz", glob("rviz/*.rviz")),
         *_tree("models", f"share/{PACKAGE}"),  # share/radarsfd_ros/models/<name>/... (defaults.default_model_dir)
     ],
     install_requires=["setuptools"],
@@ -42,6 +43,8 @@ setup(
             "densify_node = radarsfd_ros.densify_node:main",
             "bag_replay = radarsfd_ros.bag_replay:main",
             "bag_player = radarsfd_ros.bag_player:main",
+            "densify_lifecycle_node = radarsfd_ros.densify_lifecycle_node:main",
+            "static_transform = radarsfd_ros.static_transform:main",
         ],
     },
 )
