@@ -20,7 +20,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["radarsfd_core", "radarsfd_core.*", "radarsfd_ros", "radarsfd_ros.*"]),
-    package_data={"radarsfd_core": ["data/*.yaml"]},
+    package_data={"radarsfd_core": ["data/*.yaml", "data/radarhd_sample/**/*"]},  # radar config, demo sample
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
