@@ -1,4 +1,4 @@
-"""bag_replay: a simulated bag through the node's per-frame code, scored, re-recorded."""
+"""bag-replay: a simulated bag through the node's per-frame code, scored, re-recorded; the ros2 run executable."""
 
 from __future__ import annotations
 
