@@ -12,6 +12,11 @@ recording's time::
 Topics keep their recorded names (``/radar/adc`` is what the node's relative ``radar/adc``
 resolves to in the root namespace); ``--topics`` limits the set. ``/tf_static`` and
 ``/radar/config`` are published transient-local, everything else reliable, keep last 10.
+
+Large raw frames: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is already set, the player takes up
+the shipped ``config/fastdds_large_frames.xml`` (16 MB shared-memory segment, see
+:mod:`radarsfd_ros.fastdds`), without which Fast DDS delivers only part of the 1.5 MB frames;
+``--fastdds-profile ''`` turns that off.
 """
 
 from __future__ import annotations
@@ -28,7 +33,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from radarsfd_core.errors import BagError
+from radarsfd_core.errors import BagError, ConfigError
+from radarsfd_ros.fastdds import large_frames_profile, use_profile
 
 __all__ = ["BagPlayer", "build_parser", "main", "ros_message_class"]
 
@@ -124,6 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-clock", action="store_true", help="do not publish /clock")
     p.add_argument("--wait-subscribers", type=float, default=2.0,
                    help="seconds to wait for any subscriber before playing (default 2)")
+    default_profile = large_frames_profile()
+    p.add_argument("--fastdds-profile", default=str(default_profile or ""),
+                   help="Fast DDS profile for large frames when FASTRTPS_DEFAULT_PROFILES_FILE is unset "
+                        f"(default: the shipped {default_profile or 'profile, not found here'}; '' = none)")
     return p
 
 
@@ -132,6 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
     args = build_parser().parse_args(argv[: len(argv) - len(ros_args)])
+    try:
+        use_profile(args.fastdds_profile)  # before rclpy.init: Fast DDS reads it with the first participant
+    except ConfigError as exc:
+        print(f"bag_player: error: {exc}", file=sys.stderr)
+        return 2
     rclpy.init(args=[sys.argv[0], *ros_args])
     node = None
     try:

@@ -56,7 +56,8 @@ class FrameHealth:
     """Thread-safe bookkeeping of the node's frames (module docstring); all times are monotonic seconds."""
 
     def __init__(self, frame_period_s: float, now: float, *, rate_window_s: float = 5.0,
-                 input_timeout_s: float = 2.0, loss_warn_fraction: float = 0.02):
+                 input_timeout_s: float = 2.0, loss_warn_fraction: float = 0.02,
+                 topics: tuple[str, ...] = ("radar/adc", "radar/heatmap")):
         if not (math.isfinite(frame_period_s) and frame_period_s > 0):
             raise ValueError(f"frame_period_s: expected > 0, got {frame_period_s}")
         self.frame_period_s = float(frame_period_s)
@@ -70,7 +71,7 @@ class FrameHealth:
         self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._last_stamp_ns: int | None = None
         self.received = self.processed = self.dropped = self.failed = self.lost = 0
-        self.rejected: dict[str, int] = {}
+        self.rejected: dict[str, int] = dict.fromkeys(topics, 0)  # reported per input, 0 until one is rejected
         self.last_rejection = ""
         self.last_failure = ""
         self._last_failed = False

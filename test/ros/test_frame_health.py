@@ -85,6 +85,7 @@ def test_drops_and_rejections_warn_for_one_period():
     s = h.status(0.2)
     assert s.level == "warn" and "dropped 1 of 2" in s.message and "rejected 1" in s.message
     assert s.values["frames_rejected.radar/heatmap"] == 1
+    assert s.values["frames_rejected.radar/adc"] == 0  # every input reported, also before its first rejection
     assert h.status(0.3).level == "ok"  # nothing new in this period
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 
 import numpy as np
@@ -14,17 +13,13 @@ from std_msgs.msg import Header
 
 from radarsfd_ros.conversions import image_from_bev
 from radarsfd_ros.densify_node import DIAGNOSTICS_QOS, POINTS_QOS
-from ros_testing import NODE_START_TIMEOUT_S, REPO, NodeProcess, Probe, diagnostics_values, read_cloud
+from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, diagnostics_values, installed_env, read_cloud
 
-# the lead's build fixture and environment helper (test/packaging), reused rather than copied
-_spec = importlib.util.spec_from_file_location("radarsfd_packaging_helpers", REPO / "test" / "packaging" / "test_colcon_build.py")
-_packaging = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_packaging)
-colcon_install = _packaging.colcon_install
-installed_env = _packaging.installed_env
+# colcon_install (test/packaging's build fixture) comes from conftest.py: one build a run for all ROS tests
 
-EXECUTABLES = ("densify_node", "bag_replay", "bag_player", "radarsfd")
-SHARE_FILES = ("config/densify.yaml", "config/fastdds_large_frames.xml", "launch/densify.launch.py", "package.xml")
+EXECUTABLES = ("densify_node", "densify_lifecycle_node", "static_transform", "bag_replay", "bag_player", "radarsfd")
+SHARE_FILES = ("config/densify.yaml", "config/fastdds_large_frames.xml", "launch/densify.launch.py",
+               "launch/bringup.launch.py", "rviz/radarsfd.rviz", "package.xml")
 
 
 def test_installed_executables_and_share_files(colcon_install):
