@@ -26,9 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory (metrics.json, per_frame.csv, cdf.png, frames.png)")
     p.add_argument("--write-bag", type=Path, default=None, help="also write the node's output topics to this new ROS 2 bag")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of --write-bag")
-    p.add_argument("--radar-topic", default="/radar/adc", help="raw ADC topic (16SC2 Image, xwr_raw_ros, ColoRadar)")
+    p.add_argument("--radar-topic", default="/radar/adc", help="raw ADC topic (16SC2 Image, xwr_raw_ros, ColoRadar, xwr_msgs/IQ)")
     p.add_argument("--lidar-topic", default="/lidar/points", help="lidar PointCloud2 topic (ground truth)")
     p.add_argument("--tolerance", type=float, default=0.05, help="max |radar - lidar| stamp difference, s")
+    p.add_argument("--stamp-source", choices=("auto", "header", "receive"), default="auto",
+                   help="frame stamps: header stamp, else the bag's log time (auto); header only; log time only")
     p.add_argument("--radar-config", type=Path, default=None, help="radar config file (default: the one in the bag, else the RadarHD AWR1843BOOST config, the node's default too)")
     p.add_argument("--model", type=Path, default=None, help="model directory (default: the shipped model)")
     p.add_argument("--steps", type=int, default=None, help="DDIM steps (default: the model's)")
@@ -54,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
                                backend=args.backend, dtype=args.dtype, torch_threads=args.torch_threads, point_threshold=args.threshold)
     result = replay_bag(
         args.bag, args.out, processor, radar_topic=args.radar_topic, lidar_topic=args.lidar_topic,
-        tolerance_s=args.tolerance, radar_config=args.radar_config, start=args.start, stop=args.stop,
+        tolerance_s=args.tolerance, radar_config=args.radar_config, stamp_source=args.stamp_source, start=args.start, stop=args.stop,
         every=args.every, write_bag=args.write_bag, storage=args.storage, grid_frames=args.grid_frames,
         progress=not args.no_progress,
     )

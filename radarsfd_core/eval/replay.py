@@ -127,6 +127,7 @@ def replay_bag(
     lidar_topic: str = "/lidar/points",
     tolerance_s: float = 0.05,
     radar_config: str | Path | None = None,
+    stamp_source: str = "auto",
     start: int = 0,
     stop: int | None = None,
     every: int = 1,
@@ -139,7 +140,8 @@ def replay_bag(
 
     ``radar_config`` overrides the config recorded in the bag; the processor's own radar config
     is not used for decoding (the bag says what the radar was), but frames must fit the model's
-    BEV, which every config does. Raises BagError for bag problems and when no frame was scored.
+    BEV, which every config does. ``stamp_source`` (:mod:`radarsfd_core.io.stamps`): header stamp,
+    else log time, for pairing and for the outputs. Raises BagError for bag problems and when no frame was scored.
     """
     from tqdm import tqdm
 
@@ -154,7 +156,8 @@ def replay_bag(
     skipped = 0
     writer = NodeOutputBagWriter(write_bag, storage) if write_bag is not None else None
     total = _count_radar_messages(bag, radar_topic) if progress else None
-    pairs = iter_radar_lidar_pairs(bag, radar_topic, lidar_topic, tolerance_s, config=radar_config)
+    pairs = iter_radar_lidar_pairs(bag, radar_topic, lidar_topic, tolerance_s, config=radar_config,
+                                   stamp_source=stamp_source)
     bar = tqdm(pairs, total=total, desc=f"replay {bag.name}", unit="frame", disable=not progress)
     with writer if writer is not None else nullcontext(), bar:
         for index, pair in enumerate(bar):
