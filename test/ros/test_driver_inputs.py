@@ -8,6 +8,7 @@ node's arrival time, never 0.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import shutil
@@ -33,7 +34,9 @@ THRESHOLD = 0.1
 
 @pytest.fixture(scope="session")
 def xwr_msgs_ws() -> Path:
-    """xwr_msgs (and composition_interfaces) built once into cache/ros_interfaces/<hash of the sources>."""
+    """xwr_msgs (and composition_interfaces) built once into cache/ros_interfaces/<hash of the sources>.
+
+    About 40 s a package on an idle machine, minutes on a busy one; later runs reuse the cache."""
     if not (SHARED_ROS2 / "build_interfaces.sh").is_file() or not XWR_MSGS_SRC.is_dir():
         pytest.skip(f"{SHARED_ROS2} (build_interfaces.sh and src/xwr_msgs) is absent")
     missing = [tool for tool in ("gcc", "g++", "cmake") if shutil.which(tool) is None]
@@ -44,12 +47,17 @@ def xwr_msgs_ws() -> Path:
         if f.is_file():
             digest.update(f.name.encode() + f.read_bytes())
     digest.update(sys.prefix.encode())
-    ws = REPO / "cache" / "ros_interfaces" / digest.hexdigest()[:16]
-    if not (ws / "install" / "xwr_msgs").is_dir():
-        shutil.rmtree(ws, ignore_errors=True)
-        out = subprocess.run(["bash", str(SHARED_ROS2 / "build_interfaces.sh"), sys.prefix, str(ws), str(XWR_MSGS_SRC)],
-                             capture_output=True, text=True, timeout=900)
-        assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    cache = REPO / "cache" / "ros_interfaces"
+    ws = cache / digest.hexdigest()[:16]
+    cache.mkdir(parents=True, exist_ok=True)
+    with open(cache / "build.lock", "w") as lock:  # parallel sessions wait for one build
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (ws / "complete").exists():  # a killed build leaves no marker and is redone
+            shutil.rmtree(ws, ignore_errors=True)
+            out = subprocess.run(["bash", str(SHARED_ROS2 / "build_interfaces.sh"), sys.prefix, str(ws),
+                                  str(XWR_MSGS_SRC)], capture_output=True, text=True, timeout=1200)
+            assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+            (ws / "complete").write_text("ok\n")
     return ws
 
 
