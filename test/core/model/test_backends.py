@@ -53,8 +53,14 @@ def shipped_backends() -> tuple[TorchBackend, OnnxRuntimeBackend]:
 
 @pytest.fixture(scope="module")
 def tiny_dir(tmp_path_factory) -> Path:
-    """A tiny random pipeline (v-prediction, gaussian x_T) saved and exported once per module."""
-    path = make_tiny_pipeline(seed=3).save_pretrained(tmp_path_factory.mktemp("tiny") / "m")
+    """A tiny random pipeline (v-prediction, gaussian x_T) saved and exported once per module.
+
+    Its decoder's output bias is set to 0.5 so the BEV sits mid-range instead of clamped to 0:
+    otherwise every backend, right or wrong, would give the same all-zero image."""
+    pipe = make_tiny_pipeline(seed=3)
+    with torch.no_grad():
+        pipe.vae.decoder.layers[-1].bias.fill_(0.5)
+    path = pipe.save_pretrained(tmp_path_factory.mktemp("tiny") / "m")
     export_graphs(path)
     return path
 
@@ -104,6 +110,7 @@ def test_exported_tiny_pipeline_matches_torch(tiny_dir):
     for steps, samples in ((1, 1), (1, 3), (3, 2)):
         ref = torch_b(radar, steps=steps, samples=samples, seed=7)
         got = ort_b(radar, steps=steps, samples=samples, seed=7)
+        assert ref.bev.std() > 1e-3 and 0 < ref.bev.min() and ref.bev.max() < 1  # not a clamped constant
         assert np.abs(ref.bev - got.bev).max() < 1e-4, (steps, samples)
         assert np.abs(ref.spread - got.spread).max() < 1e-4, (steps, samples)
     single = ort_b(radar[0], seed=7)
