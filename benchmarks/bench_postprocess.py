@@ -6,7 +6,9 @@ Input BEVs are RadarHD validation lidar frames (trajectories 119 / 133) blurred 
 values when ``--radarhd`` (or ``../shared/radarhd``) is there, else seeded random blobs; the cost
 hardly depends on the content (the occupancy tables have a fixed size). The occupancy grid is
 FrameProcessor's default (0.05 m, 10.8 m, the radar's 140 deg field of view) plus the full
-180 deg one. Prints median / p95 milliseconds and writes them, with the machine, as JSON.
+180 deg one. Prints median / p95 wall milliseconds and the median CPU time of the thread (which
+time spent waiting for a core on a shared machine does not inflate) and writes them, with the
+machine and its load, as JSON.
 The first frame of a geometry builds its lookup tables; it is timed separately (``first_ms``).
 """
 
@@ -65,18 +67,21 @@ def main() -> int:
         postprocess(bevs[0], spreads[0], _THRESHOLD, *grid)
         first_ms = (time.perf_counter() - start) * 1e3
         samples = np.empty(args.frames)
+        cpu = np.empty(args.frames)
         points = []
         for i in range(args.frames):
             b, s = bevs[i % len(bevs)], spreads[i % len(bevs)]
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             out = postprocess(b, s, _THRESHOLD, *grid)
-            samples[i] = time.perf_counter() - start
+            samples[i], cpu[i] = time.perf_counter() - start, time.thread_time() - start_cpu
             points.append(len(out.points))
-        ms = samples * 1e3
+        ms, cpu_ms = samples * 1e3, cpu * 1e3
         results[name] = {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
+                         "cpu_median_ms": float(np.median(cpu_ms)),
                          "first_ms": first_ms, "frames": args.frames, "median_points": float(np.median(points)),
                          "grid": {"resolution_m": grid[0], "extent_m": grid[1], "field_of_view_deg": grid[2]}}
         print(f"{name:<14} median {np.median(ms):6.3f} ms  p95 {np.percentile(ms, 95):6.3f} ms  "
+              f"CPU median {np.median(cpu_ms):6.3f} ms  "
               f"first frame {first_ms:7.1f} ms  ({int(np.median(points))} points)")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     results["machine"] = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),

@@ -67,7 +67,8 @@ def occupancy_probability(bev: np.ndarray, threshold: float) -> np.ndarray:
     """Map BEV values to occupancy probability with 0.5 at ``threshold`` (module docstring), float32.
 
     ``0.5 * bev / thr`` at or below the threshold, ``max(0.5 + 0.5 * (bev - thr) / (1 - thr),
-    OCCUPIED_MIN)`` above, clipped to [0, 1]; evaluated in place in two float32 buffers.
+    OCCUPIED_MIN)`` above, clipped to [0, 1]; evaluated in place, the upper branch only on the
+    (few) values above the threshold.
     """
     bev = np.asarray(bev, dtype=np.float32)
     prob = np.multiply(bev, 0.5)
@@ -75,12 +76,13 @@ def occupancy_probability(bev: np.ndarray, threshold: float) -> np.ndarray:
         np.divide(prob, threshold, out=prob)
     else:
         prob.fill(0.0)
-    high = np.subtract(bev, threshold)
+    above = np.flatnonzero(bev > threshold)
+    high = np.subtract(bev.reshape(-1).take(above), threshold)
     np.multiply(high, 0.5, out=high)
     np.divide(high, 1.0 - threshold, out=high)
     np.add(high, 0.5, out=high)
     np.maximum(high, OCCUPIED_MIN, out=high)
-    np.copyto(prob, high, where=bev > threshold)
+    prob.reshape(-1)[above] = high
     return np.clip(prob, 0.0, 1.0, out=prob)
 
 

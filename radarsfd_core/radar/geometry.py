@@ -269,20 +269,14 @@ def occupancy_cell_max(values_flat: np.ndarray, lookup: OccupancyLookup) -> np.n
     ``values_flat`` is a polar image (or its ravel), float32.
     """
     flat = values_flat.reshape(-1)
-    out = np.empty(len(lookup.cells), dtype=flat.dtype)
-    start = 0
-    for table in lookup.groups:
-        stop = start + table.shape[1]
-        np.max(flat.take(table), axis=0, out=out[start:stop])
-        start = stop
-    return out
+    return np.concatenate([flat.take(table).max(axis=0) for table in lookup.groups])
 
 
 def occupancy_grid_from_cells(prob_cells: np.ndarray, lookup: OccupancyLookup) -> OccupancyGridArray:
     """Occupancy probabilities of the visible cells (0..1) -> the int8 grid, -1 everywhere else."""
     data = np.full(lookup.shape[0] * lookup.shape[1], -1, dtype=np.int8)
     percent = np.multiply(prob_cells, 100.0, dtype=np.float32)
-    data[lookup.cells] = np.rint(percent, out=percent)
+    data[lookup.cells] = np.rint(percent, out=percent).astype(np.int8)  # an int8 scatter is the fast one
     return OccupancyGridArray(data=data.reshape(lookup.shape), resolution_m=lookup.resolution_m,
                               origin_xy=lookup.origin_xy)
 

@@ -7,7 +7,7 @@ import pytest
 
 from radarsfd_core.defaults import default_model_dir
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.eval.evaluate import BatchPredictor, evaluate_radarhd, radarhd_frames
+from radarsfd_core.eval.evaluate import BatchPredictor, _score_frame, _Scorer, evaluate_radarhd, radarhd_frames
 from radarsfd_core.eval.metrics import score_polar_pair
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.datasets.radarhd import load_png
@@ -50,6 +50,17 @@ def test_batched_parallel_scores_equal_serial(radarhd_root):
         lidar = load_png(pair.lidar_path, (256, 512))
         assert score == score_polar_pair(radar, lidar)
         assert ens == score_polar_pair(ensemble.densify_bev(radar).polar_uint8, lidar)
+
+
+def test_worker_scores_come_back_in_submission_order(radarhd_root):
+    """All frames queued before any is done (the workers are still starting): the order must hold."""
+    pairs, _ = radarhd_frames(radarhd_root, **FRAMES)
+    preds = [{"radar_input": load_png(p.radar_path, (256, 64))} for p in pairs]
+    with _Scorer(2) as scorer:
+        for pair, pred in zip(pairs, preds):
+            scorer.submit(pair.lidar_path, pred)
+        got = list(scorer.finished()) + list(scorer.drain())
+    assert got == [_score_frame(pair.lidar_path, pred) for pair, pred in zip(pairs, preds)]
 
 
 def test_shipped_model_batched_equals_per_frame(radarhd_root):
