@@ -16,7 +16,9 @@ resolves to in the root namespace); ``--topics`` limits the set. ``/tf_static`` 
 Large raw frames: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is already set, the player takes up
 the shipped ``config/fastdds_large_frames.xml`` (16 MB shared-memory segment, see
 :mod:`radarsfd_ros.fastdds`), without which Fast DDS delivers only part of the 1.5 MB frames;
-``--fastdds-profile ''`` turns that off.
+``--fastdds-profile ''`` turns that off. Playback starts once a subscriber has matched (up to
+``--wait-subscribers`` seconds), and the player exits only after reliable subscribers have
+acknowledged the last message (up to 10 s), so a slow subscriber still gets the end of the bag.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -41,6 +44,11 @@ __all__ = ["BagPlayer", "build_parser", "main", "ros_message_class"]
 LATCHED_TOPICS = ("/tf_static", "/radar/config")
 #: /clock messages per second while waiting for the next recorded message
 CLOCK_RATE_HZ = 100.0
+#: seconds the player waits, after its last message, for reliable subscribers to acknowledge it
+ACK_TIMEOUT_S = 10.0
+#: seconds between finding a subscriber and the first message: the subscriber's side of the match
+#: can lag behind the publisher's, and a volatile reader ignores what was sent before it matched
+DISCOVERY_SETTLE_S = 0.5
 
 
 def ros_message_class(msgtype: str):
@@ -114,7 +122,14 @@ class BagPlayer(Node):
                 self.publishers_by_topic[conn.topic].publish(self.store.serialize_cdr(msg, conn.msgtype).tobytes())
                 self.published += 1
             if not self.loop or not rclpy.ok():
+                self.wait_for_acks()
                 return self.published
+
+    def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> bool:
+        """Wait until reliable subscribers acknowledged every message: exiting earlier drops what they lack."""
+        end = time.monotonic() + timeout_s
+        return all(pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
+                   for pub in self.publishers_by_topic.values())
 
     def destroy_node(self) -> None:
         self.reader.close()
@@ -154,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
         end = time.monotonic() + args.wait_subscribers
         while time.monotonic() < end and not any(p.get_subscription_count() for p in node.publishers_by_topic.values()):
             time.sleep(0.05)
+        if any(p.get_subscription_count() for p in node.publishers_by_topic.values()):
+            time.sleep(DISCOVERY_SETTLE_S)
         n = node.play()
         node.get_logger().info(f"published {n} messages from {args.bag}")
         return 0
