@@ -257,3 +257,28 @@ def test_cuda_backends_match_cpu(real_frames):
     for backend in backends:
         got = load_backend(SHIPPED, backend, device="cuda", precision="float32")(real_frames[:2])
         assert _agreement(ref.bev, got.bev, 0.002).min() >= MIN_AGREEMENT, backend
+
+
+# ---------------------------------------------------------------------------------------- CLI
+@pytest.mark.parametrize("argv", [
+    ["evaluate", "--out", "o"],
+    ["bag-replay", "bag", "--out", "o"],
+    ["demo", "--out", "o"],
+])
+def test_model_commands_share_backend_and_precision_flags(argv):
+    from radarsfd_core.cli import build_parser
+
+    parser, _ = build_parser(argv)
+    defaults = parser.parse_args(argv)
+    assert (defaults.backend, defaults.dtype) == ("auto", "auto")
+    chosen = parser.parse_args([*argv, "--backend", "onnxruntime", "--dtype", "float32"])
+    assert (chosen.backend, chosen.dtype) == ("onnxruntime", "float32")
+    with pytest.raises(SystemExit):
+        parser.parse_args([*argv, "--backend", "tensorrt"])
+
+
+def test_export_command_refuses_a_missing_dir(tmp_path, capsys):
+    from radarsfd_core.cli import main
+
+    assert main(["export", str(tmp_path / "absent")]) == 2
+    assert "does not exist" in capsys.readouterr().err
