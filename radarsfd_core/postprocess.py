@@ -2,7 +2,7 @@
 
 The last stage of :class:`radarsfd_core.frame_processing.FrameProcessor`, kept apart so it is one
 function of arrays (no model) with every per-pixel lookup precomputed per geometry in
-:mod:`radarsfd_core.radar.geometry`; it costs well under 2 ms a frame (``benchmarks/bench_postprocess.py``).
+:mod:`radarsfd_core.radar.geometry`; about 2.5 ms a frame on an idle 2-core Xeon (``benchmarks/bench_postprocess.py``, docs/evaluation.md).
 
 Points: every BEV pixel strictly above the point threshold (:func:`geometry.polar_uint8`), at the
 (x, y, 0) of its polar node (:func:`geometry.polar_points_table`), in polar row-major order.
