@@ -27,6 +27,7 @@ from radarsfd_core.model.pipelines.radarsfd_pipeline import (
     initial_latents,
     load_pipeline_config,
     load_scheduler,
+    resolve_sampling,
 )
 
 __all__ = ["OnnxRuntimeBackend", "ort_providers"]
@@ -120,14 +121,7 @@ class OnnxRuntimeBackend(InferenceBackend):
                  seed: int | None = 0, generator: torch.Generator | None = None) -> RadarSFDOutput:
         """Same contract as :meth:`RadarSFDPipeline.__call__` (without explicit ``latents``)."""
         cfg = self.config
-        steps = int(steps or cfg.num_inference_steps)
-        k = int(samples or cfg.ensemble_size)
-        if steps < 1 or k < 1:
-            raise ConfigError(f"steps / samples: expected >= 1, got {steps} / {k}")
-        if cfg.mode == "regressor":
-            steps = 1
-        if generator is None and seed is not None:
-            generator = torch.Generator("cpu").manual_seed(int(seed))
+        steps, k, generator = resolve_sampling(cfg, steps, samples, seed, generator)
         radar_t, batched = RadarSFDPipeline.check_inputs(radar_bev)  # [B,1,256,64] float32
         radar = radar_t.numpy()
         b = radar.shape[0]

@@ -50,6 +50,7 @@ __all__ = [
     "initial_latents",
     "load_pipeline_config",
     "load_scheduler",
+    "resolve_sampling",
     "write_pipeline_config",
 ]
 
@@ -152,6 +153,21 @@ def initial_latents(config: PipelineConfig, shape: tuple[int, ...], generator: t
     if config.mode == "regressor" or (config.init_noise == "zero" and samples == 1):
         return torch.zeros(shape, device=device)
     return torch.randn(shape, generator=generator, device=generator.device if generator else "cpu").to(device)
+
+
+def resolve_sampling(config: PipelineConfig, steps: int | None, samples: int | None, seed: int | None,
+                     generator: torch.Generator | None) -> tuple[int, int, torch.Generator | None]:
+    """(steps, K, generator) of one call: the config's defaults, 1 step for a regressor, a fresh CPU
+    generator from ``seed`` unless one is given. Every backend resolves here, so they agree on a call."""
+    steps = int(steps or config.num_inference_steps)
+    k = int(samples or config.ensemble_size)
+    if steps < 1 or k < 1:
+        raise ConfigError(f"steps / samples: expected >= 1, got {steps} / {k}")
+    if config.mode == "regressor":
+        steps = 1
+    if generator is None and seed is not None:
+        generator = torch.Generator("cpu").manual_seed(int(seed))
+    return steps, k, generator
 
 
 class RadarSFDOutput(NamedTuple):
@@ -308,14 +324,7 @@ class RadarSFDPipeline:
             :class:`RadarSFDOutput`, float32 arrays shaped like the input batch with W = 512.
         """
         cfg = self.config
-        steps = int(steps or cfg.num_inference_steps)
-        k = int(samples or cfg.ensemble_size)
-        if steps < 1 or k < 1:
-            raise ConfigError(f"steps / samples: expected >= 1, got {steps} / {k}")
-        if cfg.mode == "regressor":
-            steps = 1
-        if generator is None and seed is not None:
-            generator = torch.Generator("cpu").manual_seed(int(seed))
+        steps, k, generator = resolve_sampling(cfg, steps, samples, seed, generator)
 
         # 1. input
         radar, batched = self.check_inputs(radar_bev)  # [B,1,256,64]
