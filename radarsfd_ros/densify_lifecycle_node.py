@@ -27,13 +27,10 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import rclpy
-from rclpy.exceptions import InvalidParameterValueException, ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from radarsfd_core.errors import RadarSFDError
-from radarsfd_ros.densify_node import NODE_NAME, Densifier, fail
+from radarsfd_ros.densify_node import NODE_NAME, Densifier, spin_node
 
 __all__ = ["DensifyLifecycleNode", "main"]
 
@@ -88,22 +85,7 @@ class DensifyLifecycleNode(LifecycleNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run radarsfd_ros densify_lifecycle_node``); returns the exit status."""
-    rclpy.init(args=args)
-    node = None
-    status = 0
-    try:
-        node = DensifyLifecycleNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (InvalidParameterValueException, ParameterException) as exc:
-        status = fail(NODE_NAME, f"cannot start: {exc}")
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
-
+    return spin_node(DensifyLifecycleNode, args)
 
 if __name__ == "__main__":
     sys.exit(main())

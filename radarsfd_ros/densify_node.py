@@ -459,13 +459,16 @@ def fail(node_name: str, text: str) -> int:
     return 1
 
 
-def main(args: list[str] | None = None) -> int:
-    """Entry point (``ros2 run radarsfd_ros densify_node``); returns the exit status."""
+def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """rclpy init -> build the node -> spin -> clean shutdown, shared by the plain and the managed node.
+
+    A start-up problem (bad parameter, missing model) is exit status 1 with the reason, never a traceback.
+    """
     rclpy.init(args=args)
     node = None
     status = 0
     try:
-        node = DensifyNode()
+        node = make_node()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -477,6 +480,10 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
     return status
 
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point (``ros2 run radarsfd_ros densify_node``); returns the exit status."""
+    return spin_node(DensifyNode, args)
 
 if __name__ == "__main__":
     sys.exit(main())
