@@ -21,7 +21,7 @@ training:
   noisy_timesteps: [999, 749, 499, 249]
   autocast: none          # fp32: correct everywhere, and faster than emulated bf16 on CPUs without AMX
   threads: 1
-  val_every_steps: 1000
+  val_every_steps: 500
   checkpoint_every_steps: 250
 validation:
   thresholds: [0.002, 0.005, 0.01, 0.02, 0.05, 0.1]
