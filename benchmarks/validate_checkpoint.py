@@ -1,0 +1,42 @@
+"""Score model directories on a training config's validation frames, as the trainer's validation does.
+
+    python benchmarks/validate_checkpoint.py --config config/train_cpu_v2.yaml models/radarsfd-cpu-s runs/cpu_v2/best
+
+Uses the config's ``data`` section (validation trajectories, ``val_every``, ``max_val_frames``) and
+:func:`radarsfd_core.training.validation.validate` (1 step, K = 1, float32), so a shipped model and a
+run's checkpoints are compared on exactly the frames the run validates on. Validation split only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import torch
+
+from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
+from radarsfd_core.training.config import DENOISER_DEFAULTS, load_config
+from radarsfd_core.training.data import make_sources
+from radarsfd_core.training.validation import validate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("models", nargs="+", help="pipeline directories")
+    parser.add_argument("--config", default="config/train_cpu_v2.yaml", help="training config whose validation frames to use")
+    parser.add_argument("--thresholds", default="0.002,0.005,0.01,0.05")
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    _, val = make_sources(load_config(args.config, DENOISER_DEFAULTS)["data"])
+    thresholds = [float(t) for t in args.thresholds.split(",")]
+    for model_dir in args.models:
+        pipe = RadarSFDPipeline.from_pretrained(model_dir, dtype="float32")
+        res = validate(lambda r: np.atleast_3d(pipe(r, steps=1, samples=1, seed=0).bev).reshape(-1, 256, 512),
+                       val, thresholds, 8)
+        print(model_dir, json.dumps({k: v for k, v in res.items() if k != "per_threshold"}))
+
+
+if __name__ == "__main__":
+    main()
