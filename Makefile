@@ -46,7 +46,7 @@ demo: $(STAMP)
 	$(BIN)/radarsfd demo --out $(DEMO_OUT)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -rs test  # -rs: every skip prints its reason
+	$(BIN)/python -m pytest -q -rs --durations=15 test  # -rs: every skip prints its reason; the 15 slowest tests are listed
 
 clean-demo:
 	rm -rf $(DEMO_OUT)
