@@ -144,6 +144,11 @@ def _validated(settings: FrameSettings) -> FrameSettings:
     )
 
 
+def _radar_uint8(radar: np.ndarray) -> np.ndarray:
+    """A checked radar BEV as the uint8 image ``FrameResult.radar_bev`` holds (floats 0..1 rounded)."""
+    return radar if radar.dtype == np.uint8 else np.rint(radar * 255.0).astype(np.uint8)
+
+
 class FrameProcessor:
     """Densify radar frames with one loaded RadarSFD pipeline.
 
@@ -281,8 +286,7 @@ class FrameProcessor:
         s = self._settings
         t0 = time.perf_counter()
         arr = check_radar_bev(radar)
-        as_uint8 = arr if arr.dtype == np.uint8 else np.rint(arr * 255.0).astype(np.uint8)
-        return self._densify(arr, as_uint8, s, t0, 0.0)
+        return self._densify(arr, _radar_uint8(arr), s, t0, 0.0)
 
     def densify_bev_batch(self, radars: np.ndarray) -> list[FrameResult]:
         """Radar BEVs ``(B, 256, 64)`` -> one :class:`FrameResult` each, in one model call where it can.
@@ -302,7 +306,7 @@ class FrameProcessor:
             return [self.densify_bev(radar) for radar in arr]
         t0 = time.perf_counter()
         checked = [check_radar_bev(radar) for radar in arr]
-        as_uint8 = [a if a.dtype == np.uint8 else np.rint(a * 255.0).astype(np.uint8) for a in checked]
+        as_uint8 = [_radar_uint8(a) for a in checked]
         bev, spread, t1 = self._infer(np.stack(checked), s)
         share_ms = (t1 - t0) * 1e3 / len(arr)
         return [self._publish(u8, b, sp, s, 0.0, share_ms, time.perf_counter(), share_ms)
