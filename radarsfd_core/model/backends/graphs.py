@@ -9,6 +9,10 @@
     decode.onnx          latent [N,4,32,64]                                  ->  bev [N,1,256,512] in [0, 1]
     onnx_manifest.json   sha256 of every graph and of the weights / configs they were exported from
 
+A directory with a ``decoder/`` component (a cheaper decoder of the vae's latent) decodes with it in
+``single_step`` and ``decode``; its weights and config are then among the recorded sources, so
+adding, changing or removing it after export makes the graphs stale.
+
 The single-step graph is the default path (1 step, any K: the seeded x_T is an input, zeros for
 the deterministic mode). Multi-step sampling runs ``unet_step.onnx`` once per step with the DDIM
 arithmetic in Python, between ``encode.onnx`` and ``decode.onnx``.
@@ -58,6 +62,8 @@ GRAPH_FILES = {
 #: shaped the traced computation); their sha256 is recorded at export and checked at load
 _WEIGHT_FILES = ("vae/diffusion_pytorch_model.safetensors", "unet/diffusion_pytorch_model.safetensors")
 _CONFIG_FILES = ("vae/config.json", "unet/config.json", "scheduler/scheduler_config.json")
+#: the optional decoder component's files (recorded only when the directory has ``decoder/``)
+_DECODER_FILES = ("decoder/diffusion_pytorch_model.safetensors", "decoder/config.json")
 #: pipeline_config.json fields the graphs bake in (the point threshold, steps and K do not matter)
 _PIPELINE_FIELDS = ("conditioning", "alignment", "prediction_type")
 OPSET = 17
@@ -75,7 +81,8 @@ def graph_sources(model_dir: str | Path) -> dict[str, str]:
     """sha256 of each file the graphs were built from, relative path -> hex (CheckpointError if one is missing)."""
     model_dir = Path(model_dir)
     out = {}
-    for rel in _WEIGHT_FILES + _CONFIG_FILES:
+    optional = _DECODER_FILES if (model_dir / "decoder").exists() else ()
+    for rel in _WEIGHT_FILES + _CONFIG_FILES + optional:
         path = model_dir / rel
         if not path.is_file():
             raise CheckpointError(f"onnx graphs: {model_dir} has no {rel}")
@@ -133,12 +140,23 @@ def verify_graphs(model_dir: str | Path, pipeline_config: Any | None = None) -> 
             )
         graphs[name] = path
     recorded = raw["sources"]
-    for rel, digest in graph_sources(model_dir).items():
+    current = graph_sources(model_dir)
+    for rel, digest in current.items():
+        if rel not in recorded:
+            raise CheckpointError(
+                f"onnx graphs: stale, {rel} was added after the graphs were exported (they decode without it); "
+                f"re-run `radarsfd export {model_dir}`"
+            )
         if recorded.get(rel) != digest:
             raise CheckpointError(
                 f"onnx graphs: stale, {rel} changed since the graphs were exported (sha256 "
                 f"{str(recorded.get(rel))[:12]}... at export, {digest[:12]}... now); re-run `radarsfd export {model_dir}`"
             )
+    for rel in sorted(set(recorded) - set(current)):
+        raise CheckpointError(
+            f"onnx graphs: stale, {rel} was removed after the graphs were exported (they were built with it); "
+            f"re-run `radarsfd export {model_dir}`"
+        )
     if pipeline_config is not None:
         for key in _PIPELINE_FIELDS:
             if raw["pipeline"].get(key) != getattr(pipeline_config, key):
@@ -162,11 +180,12 @@ def _point_initializers_at_weights(model: Any, model_dir: Path) -> None:
     """Replace every initializer ``<component>.<key>`` by external data inside that component's safetensors."""
     from onnx import TensorProto
 
-    index = {comp: _safetensors_index(model_dir / comp / "diffusion_pytorch_model.safetensors") for comp in ("vae", "unet")}
+    comps = ("vae", "unet", "decoder") if (model_dir / "decoder").exists() else ("vae", "unet")
+    index = {comp: _safetensors_index(model_dir / comp / "diffusion_pytorch_model.safetensors") for comp in comps}
     for init in model.graph.initializer:
         comp, _, key = init.name.partition(".")
         if comp not in index or key not in index[comp][1]:
-            raise CheckpointError(f"onnx export: initializer {init.name!r} is not a weight of vae/ or unet/")
+            raise CheckpointError(f"onnx export: initializer {init.name!r} is not a weight of {'/, '.join(comps)}/")
         base, header = index[comp]
         entry = header[key]
         if entry["dtype"] != "F32" or entry["shape"] != list(init.dims) or init.data_type != TensorProto.FLOAT:
@@ -186,7 +205,10 @@ def _point_initializers_at_weights(model: Any, model_dir: Path) -> None:
 
 
 def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str], dict[str, dict[int, str]]]]:
-    """The four traced modules with example inputs, names and dynamic axes."""
+    """The four traced modules with example inputs, names and dynamic axes.
+
+    Each wrapper holds the pipeline's components under their directory names (``vae``, ``unet``,
+    ``decoder``), so a traced initializer ``<component>.<key>`` names its safetensors tensor."""
     import torch
 
     from radarsfd_core.model.models.conditioning import decode_latent, denoise, radar_latent
@@ -215,15 +237,15 @@ def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str
     class Decode(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.vae = pipe.vae
+            self.vae, self.decoder = pipe.vae, pipe.decoder  # decoder None: the vae's own
 
         def forward(self, latent):
-            return decode_latent(self.vae, latent).clamp(0, 1)
+            return decode_latent(self.vae, latent, self.decoder).clamp(0, 1)
 
     class SingleStep(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.vae, self.unet = pipe.vae, pipe.unet
+            self.vae, self.unet, self.decoder = pipe.vae, pipe.unet, pipe.decoder
 
         def forward(self, radar, noise):  # noise [B,K,4,h,w]
             b, k = noise.shape[0], noise.shape[1]
@@ -232,7 +254,7 @@ def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str
             x = noise.reshape(-1, 4, *hw)
             out = denoise(self.unet, x, t_single.reshape(1), rz, None)
             x0 = pipe.scheduler.step(out, t_single, x, eta=0.0).pred_original_sample
-            bev = decode_latent(self.vae, x0).clamp(0, 1).reshape(b, k, 256, 512)
+            bev = decode_latent(self.vae, x0, self.decoder).clamp(0, 1).reshape(b, k, 256, 512)
             return bev.mean(dim=1), bev.std(dim=1, unbiased=False)
 
     radar = torch.rand(1, 1, 256, 64)
@@ -322,6 +344,7 @@ def export_graphs(model_dir: str | Path, tolerance: float = 1e-4) -> Path:
         "exported_with": {"torch": torch.__version__, "onnx": onnx.__version__},
         "single_step_timestep": t_single,
         "pipeline": {k: getattr(pipe.config, k) for k in _PIPELINE_FIELDS},
+        "decoder": "decoder" if pipe.decoder is not None else "vae",
         "sources": sources,
         "graphs": entries,
     }

@@ -36,9 +36,14 @@ def encode_latent(vae: AutoencoderTiny, bev: torch.Tensor) -> torch.Tensor:
     return encode_bev(vae, bev) * vae.config.scaling_factor
 
 
-def decode_latent(vae: AutoencoderTiny, latents: torch.Tensor) -> torch.Tensor:
-    """Scaled latent ``[B,4,h,w]`` -> BEV ``[B,1,8h,8w]`` (about 0..1, unclamped)."""
-    return decode_bev(vae, latents / vae.config.scaling_factor)
+def decode_latent(vae: AutoencoderTiny, latents: torch.Tensor, decoder: torch.nn.Module | None = None) -> torch.Tensor:
+    """Scaled latent ``[B,4,h,w]`` -> BEV ``[B,1,8h,8w]`` (about 0..1, unclamped).
+
+    ``decoder``: a model with ``AutoencoderTiny.decode``'s contract (a pipeline's ``decoder``
+    component, :class:`~radarsfd_core.model.models.pixel_shuffle_decoder.PixelShuffleDecoder`) that
+    decodes in place of the vae's own decoder; the latent scaling stays the vae's.
+    """
+    return decode_bev(vae if decoder is None else decoder, latents / vae.config.scaling_factor)
 
 
 def radar_latent(vae: AutoencoderTiny, radar_bev: torch.Tensor, alignment: Alignment,

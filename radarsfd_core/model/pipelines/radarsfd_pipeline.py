@@ -7,6 +7,8 @@ Directory layout written by :meth:`RadarSFDPipeline.save_pretrained` (the analog
     DIR/vae/                       AutoencoderTiny        (config.json + diffusion_pytorch_model.safetensors)
     DIR/unet/                      UNet2DConditionModel   (idem)
     DIR/cond_encoder/              RadarTokenEncoder      (only for conditioning 'cross_attn')
+    DIR/decoder/                   PixelShuffleDecoder    (optional: a cheaper decoder of the vae's latent,
+                                                           used in place of the vae's own; see pixel_shuffle_decoder)
     DIR/scheduler/                 DDIMScheduler          (scheduler_config.json)
 
 Procedure of :meth:`__call__` (Marigold's, with Garcia et al.'s single-step fix):
@@ -19,7 +21,8 @@ Procedure of :meth:`__call__` (Marigold's, with Garcia et al.'s single-step fix)
    so K > 1 always draws x_T from the generator; the regressor always starts from zeros)
    the deterministic single-step / regressor mode);
 5. DDIM over ``steps`` trailing timesteps (1 step = t = 999, x0 predicted in one go);
-6. decode ``[B*K,1,256,512]``, clamp to [0, 1];
+6. decode ``[B*K,1,256,512]`` (the ``decoder`` component when the directory has one, else the
+   vae's decoder), clamp to [0, 1];
 7. ensemble mean and per-pixel standard deviation (spread).
 """
 
@@ -40,6 +43,7 @@ from radarsfd_core.model.models.autoencoder import freeze_module
 from radarsfd_core.model.models.conditioning import ALIGNMENTS, decode_latent, denoise, radar_latent
 from radarsfd_core.model.models.cond_encoder import RadarTokenEncoder
 from radarsfd_core.model.models._loading import load_diffusers_dir
+from radarsfd_core.model.models.pixel_shuffle_decoder import PixelShuffleDecoder, check_decoder_fits
 from radarsfd_core.radar.bev_input import check_radar_bev
 
 __all__ = [
@@ -189,6 +193,8 @@ class RadarSFDPipeline:
         device: torch device for inference.
         dtype: ``float32``, or ``bfloat16`` to run under bf16 autocast (fp32 weights).
         channels_last: NHWC memory format (faster convolutions on CPU).
+        decoder: optional :class:`PixelShuffleDecoder` that decodes the vae's latent in place of the
+            vae's own decoder (the vae still encodes).
     """
 
     def __init__(
@@ -201,6 +207,7 @@ class RadarSFDPipeline:
         device: str | torch.device = "cpu",
         dtype: Literal["float32", "bfloat16"] | torch.dtype = "float32",
         channels_last: bool = True,
+        decoder: PixelShuffleDecoder | None = None,
     ):
         self.config = config.validate()
         if config.conditioning == "cross_attn" and cond_encoder is None:
@@ -215,6 +222,9 @@ class RadarSFDPipeline:
         self.unet = unet
         self.scheduler = scheduler
         self.cond_encoder = cond_encoder
+        if decoder is not None:
+            check_decoder_fits(decoder, vae)
+        self.decoder = decoder
         self.channels_last = channels_last
         self.to(device, dtype)
 
@@ -224,6 +234,8 @@ class RadarSFDPipeline:
         comps: dict[str, torch.nn.Module] = {"vae": self.vae, "unet": self.unet}
         if self.cond_encoder is not None:
             comps["cond_encoder"] = self.cond_encoder
+        if self.decoder is not None:
+            comps["decoder"] = self.decoder
         return comps
 
     def to(self, device: str | torch.device | None = None,
@@ -259,8 +271,12 @@ class RadarSFDPipeline:
         cond = None
         if config.conditioning == "cross_attn":
             cond = load_diffusers_dir(RadarTokenEncoder, path / "cond_encoder", "cond_encoder")
+        decoder = None
+        if (path / "decoder").exists():
+            decoder = load_diffusers_dir(PixelShuffleDecoder, path / "decoder", "decoder")
         scheduler = load_scheduler(path, config)
-        return cls(vae, unet, scheduler, config, cond, device=device, dtype=dtype, channels_last=channels_last)
+        return cls(vae, unet, scheduler, config, cond, device=device, dtype=dtype, channels_last=channels_last,
+                   decoder=decoder)
 
     def save_pretrained(self, path: str | Path) -> Path:
         """Write the pipeline directory (safetensors weights, JSON configs)."""
@@ -302,6 +318,15 @@ class RadarSFDPipeline:
         return initial_latents(self.config, shape, generator, samples, self.device)
 
     @torch.no_grad()
+    def decode(self, latents: torch.Tensor) -> torch.Tensor:
+        """Scaled latent ``[N,4,32,64]`` -> BEV ``[N,1,256,512]`` clamped to [0, 1] (the decoder component
+        when there is one, else the vae's decoder)."""
+        fmt = torch.channels_last if self.channels_last else torch.contiguous_format
+        with self._autocast():
+            bev = decode_latent(self.vae, latents.contiguous(memory_format=fmt), self.decoder)
+        return bev.float().clamp(0, 1)
+
+    @torch.no_grad()
     def __call__(
         self,
         radar_bev: np.ndarray | torch.Tensor,
@@ -323,6 +348,30 @@ class RadarSFDPipeline:
         Returns:
             :class:`RadarSFDOutput`, float32 arrays shaped like the input batch with W = 512.
         """
+        x, b, k, batched = self.predict_latents(radar_bev, steps, samples, seed, generator, latents)
+        # 6. decode
+        bev = self.decode(x)  # [B*K,1,256,512]
+        # 7. ensemble statistics
+        bev = bev.view(b, k, *LIDAR_SHAPE)  # [B,K,256,512]
+        mean = bev.mean(dim=1)
+        spread = bev.std(dim=1, unbiased=False) if k > 1 else torch.zeros_like(mean)
+        mean_np = mean.cpu().numpy().astype(np.float32)
+        spread_np = spread.cpu().numpy().astype(np.float32)
+        if not batched:
+            mean_np, spread_np = mean_np[0], spread_np[0]
+        return RadarSFDOutput(bev=mean_np, spread=spread_np)
+
+    @torch.no_grad()
+    def predict_latents(
+        self,
+        radar_bev: np.ndarray | torch.Tensor,
+        steps: int | None = None,
+        samples: int | None = None,
+        seed: int | None = 0,
+        generator: torch.Generator | None = None,
+        latents: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, int, int, bool]:
+        """Steps 1-5 of :meth:`__call__`: the latent it decodes, ``(x0 [B*K,4,32,64] float32, B, K, batched)``."""
         cfg = self.config
         steps, k, generator = resolve_sampling(cfg, steps, samples, seed, generator)
 
@@ -349,17 +398,7 @@ class RadarSFDPipeline:
                 out = denoise(self.unet, x.contiguous(memory_format=fmt), t, radar_z, tokens).float()  # [B*K,4,32,64]
                 step = self.scheduler.step(out, t, x, eta=0.0, return_dict=True)
                 x = step.pred_original_sample if i == len(timesteps) - 1 else step.prev_sample
-            # 6. decode
-            bev = decode_latent(self.vae, x.contiguous(memory_format=fmt)).float().clamp(0, 1)  # [B*K,1,256,512]
-        # 7. ensemble statistics
-        bev = bev.view(b, k, *LIDAR_SHAPE)  # [B,K,256,512]
-        mean = bev.mean(dim=1)
-        spread = bev.std(dim=1, unbiased=False) if k > 1 else torch.zeros_like(mean)
-        mean_np = mean.cpu().numpy().astype(np.float32)
-        spread_np = spread.cpu().numpy().astype(np.float32)
-        if not batched:
-            mean_np, spread_np = mean_np[0], spread_np[0]
-        return RadarSFDOutput(bev=mean_np, spread=spread_np)
+        return x.float(), b, k, batched
 
     # ------------------------------------------------------------------ helpers on top of __call__
     def to_uint8(self, bev: np.ndarray, threshold: float | None = None) -> np.ndarray:
