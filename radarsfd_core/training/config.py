@@ -16,7 +16,7 @@ import yaml
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.schedulers import DEFAULT_SCHEDULE
 
-__all__ = ["AE_DEFAULTS", "DENOISER_DEFAULTS", "config_reference", "deep_merge", "load_config", "load_yaml_with_base"]
+__all__ = ["AE_DEFAULTS", "DECODER_DEFAULTS", "DENOISER_DEFAULTS", "config_reference", "deep_merge", "load_config", "load_yaml_with_base"]
 
 _COMMON_DATA = dict(
     source="radarhd",  # radarhd | npz
@@ -93,6 +93,18 @@ AE_DEFAULTS: dict[str, Any] = dict(
     pixel_loss=dict(weight=1.0, l1=1.0, ssim=0.0, lpips=0.0, bce=0.0, dice=0.1, pos_weight=5.0,
                     lpips_vgg_weights=None, lpips_lin_weights=None),
     validation=dict(thresholds=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], batch_size=4),
+)
+
+DECODER_DEFAULTS: dict[str, Any] = dict(
+    run_dir="runs/decoder",
+    seed=0,
+    data=dict(_COMMON_DATA),
+    teacher=dict(path="models/radarsfd-cpu-s"),  # pipeline dir: its vae decoder is distilled, vae + U-Net stay frozen
+    decoder_latents=dict(dir="cache/decoder_latents", batch_size=8),
+    model=dict(preset="shuffle2", init="fold", overrides={}),  # init: fold (from the teacher's decoder) | random
+    training=dict(_COMMON_TRAINING, lr=2e-4, ema_decay=0.0, autocast="none", latent_crop=[16, 32],
+                  lidar_latent_weight=1.0, predicted_latent_weight=1.0, lidar_target_weight=0.0),
+    validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8),
 )
 
 

@@ -1,0 +1,278 @@
+"""Distil a cheaper decoder (:class:`PixelShuffleDecoder`) against a model's frozen latent.
+
+The teacher is a pipeline directory (``teacher.path``): its vae encoder and U-Net stay frozen and
+define the latent; the student learns to reproduce the teacher's *decoder* output on the latents
+that matter (:mod:`.decoder_latents`, computed once):
+
+- ``lidar_z``: the frozen encoder's latents of the training lidar BEVs;
+- ``pred_z``: the latents the teacher U-Net predicts from radar in one step (what inference decodes);
+
+    L = w_lidar * L1(S(c(lidar_z)), T(c(lidar_z))) + w_pred * L1(S(c(pred_z)), T(c(pred_z)))
+        [+ w_target * L1(S(c(lidar_z)), lidar target crop)]
+
+with ``c`` a random ``latent_crop`` window (the same for student S and teacher T, both fully
+convolutional) and T the teacher's decoder run on that crop. Validation decodes the teacher U-Net's
+latents of the validation frames (1 step, K = 1, seed 0: the pipeline's own single-step output)
+with the student and scores them with the RadarHD protocol and a threshold sweep; the teacher's
+decoder is scored once on the same frames (``RUN_DIR/teacher_val.json``) for comparison.
+``RUN_DIR/best/`` is the best student by validation CD (diffusers dir). :func:`assemble_model_dir`
+turns a teacher directory and a student into a model directory with a ``decoder/`` component.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import Dataset
+
+from radarsfd_core.errors import CheckpointError, ConfigError, DatasetError
+from radarsfd_core.model.models.conditioning import decode_latent
+from radarsfd_core.model.models.pixel_shuffle_decoder import (
+    DECODER_PRESETS, PixelShuffleDecoder, build_decoder, check_decoder_fits,
+)
+from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline, load_pipeline_config, write_pipeline_config
+from radarsfd_core.training.config import DECODER_DEFAULTS, config_reference
+from radarsfd_core.training.data import PairSource, lidar_to_target, make_sources
+from radarsfd_core.training.decoder_latents import DecoderLatents, build_decoder_latents
+from radarsfd_core.training.trainer import Trainer
+from radarsfd_core.training.validation import ValResult, score_thresholds
+
+__all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder"]
+
+
+class DistillationLatents(Dataset):
+    """Both cached latents of a pair (+ the lidar target image when a target loss needs it)."""
+
+    def __init__(self, latents: DecoderLatents, source: PairSource, lidar_target: str, need_images: bool):
+        if len(latents["pred_z"]) != len(source):
+            raise DatasetError(f"decoder latents: {len(latents['pred_z'])} latents for {len(source)} pairs")
+        self.latents, self.source, self.lidar_target, self.need_images = latents, source, lidar_target, need_images
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        item = {kind: torch.from_numpy(np.asarray(self.latents[kind][i], dtype=np.float32)) for kind in ("lidar_z", "pred_z")}
+        item["index"] = torch.tensor(i)
+        if self.need_images:
+            item["lidar"] = torch.from_numpy(lidar_to_target(self.source.load(i)[1], self.lidar_target))[None]
+        return item
+
+
+def latent_crop(gen: torch.Generator, hw: tuple[int, int], crop: list[int] | None) -> tuple[slice, slice]:
+    """A random ``crop`` window ``[h, w]`` of a latent of size ``hw`` (None: the whole latent)."""
+    if not crop:
+        return slice(None), slice(None)
+    h, w = min(int(crop[0]), hw[0]), min(int(crop[1]), hw[1])
+    top = int(torch.randint(0, hw[0] - h + 1, (1,), generator=gen))
+    left = int(torch.randint(0, hw[1] - w + 1, (1,), generator=gen))
+    return slice(top, top + h), slice(left, left + w)
+
+
+class DecoderTrainer(Trainer):
+    """A :class:`PixelShuffleDecoder` distilled from a pipeline's frozen decoder on :class:`Trainer`."""
+
+    defaults = DECODER_DEFAULTS
+    progress_label = "decoder"
+    progress_fields = ("loss", "l1_lidar", "l1_pred")
+
+    def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
+                 overrides: dict[str, Any] | None = None, build_cache_only: bool = False):
+        super().__init__(config_path, resume, progress, overrides)
+        self.build_cache_only = build_cache_only
+        if self.settings["autocast"] != "none":
+            raise ConfigError("training.autocast: decoder distillation runs in float32 (set 'none')")
+        self.teacher_dir = Path(self.config["teacher"]["path"])
+        self.teacher = RadarSFDPipeline.from_pretrained(self.teacher_dir, device=self.device, dtype="float32",
+                                                        channels_last=self.settings["channels_last"])
+        self.train_pairs, self.val_pairs = make_sources(self.config["data"])
+        self.val_gts = None
+
+    # -- data ----------------------------------------------------------------------------------
+    def _latents(self, source: PairSource) -> DecoderLatents:
+        cfg = self.config["decoder_latents"]
+        root = Path(cfg["dir"]) if cfg["dir"] else self.run_dir / "decoder_latents"
+        return build_decoder_latents(self.teacher, self.teacher_dir, source, root, self.config["data"]["lidar_target"],
+                                     int(cfg["batch_size"]), progress=self.show_progress,
+                                     should_stop=lambda: self.stop.requested is not None)
+
+    def prepare(self) -> bool:
+        self.train_latents = self._latents(self.train_pairs)
+        self.val_latents = self._latents(self.val_pairs)
+        self.val_gts = [self.val_pairs.load(i)[1] for i in range(len(self.val_pairs))]
+        teacher_file = self.run_dir / "teacher_val.json"
+        if not teacher_file.is_file():
+            result = self._score(self.teacher.vae if self.teacher.decoder is None else self.teacher.decoder)
+            scores = {k: v for k, v in result.items() if k != "per_threshold"}
+            teacher_file.write_text(json.dumps(dict(scores, per_threshold=result["per_threshold"],
+                                                    teacher=str(self.teacher_dir)), indent=2))
+        self.teacher_val = json.loads(teacher_file.read_text())
+        if self.build_cache_only:
+            self.summary.update(train_latents=str(self.train_latents["dir"]), val_latents=str(self.val_latents["dir"]),
+                                teacher_val={k: v for k, v in self.teacher_val.items() if k != "per_threshold"})
+            return False
+        return True
+
+    def build_dataset(self) -> Dataset:
+        need = float(self.settings["lidar_target_weight"]) > 0
+        return DistillationLatents(self.train_latents, self.train_pairs, self.config["data"]["lidar_target"], need)
+
+    # -- model ---------------------------------------------------------------------------------
+    def build_model(self) -> tuple[dict[str, nn.Module], nn.Module]:
+        mcfg = self.config["model"]
+        if mcfg["preset"] not in DECODER_PRESETS:
+            raise ConfigError(f"model.preset: expected one of {sorted(DECODER_PRESETS)}, got {mcfg['preset']!r}")
+        kwargs = dict(DECODER_PRESETS[mcfg["preset"]], **mcfg["overrides"])
+        if mcfg["init"] == "fold":
+            student = PixelShuffleDecoder.from_tiny_decoder(self.teacher.vae, **kwargs)
+        elif mcfg["init"] == "random":
+            student = build_decoder(mcfg["preset"], **mcfg["overrides"])
+        else:
+            raise ConfigError(f"model.init: expected 'fold' or 'random', got {mcfg['init']!r}")
+        check_decoder_fits(student, self.teacher.vae)
+        student.to(self.device, memory_format=self.memory_format).train()
+        return {"decoder": student}, student
+
+    # -- objective -----------------------------------------------------------------------------
+    def training_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator):
+        s = self.settings
+        rows, cols = latent_crop(generator, tuple(batch["pred_z"].shape[-2:]), s["latent_crop"])
+        terms: dict[str, float] = {}
+        loss = torch.zeros((), device=self.device)
+        student_lidar = None
+        for kind, weight_key, name in (("lidar_z", "lidar_latent_weight", "l1_lidar"),
+                                       ("pred_z", "predicted_latent_weight", "l1_pred")):
+            weight = float(s[weight_key])
+            if weight <= 0:
+                continue
+            z = batch[kind][:, :, rows, cols].to(self.device).contiguous(memory_format=self.memory_format)
+            with torch.no_grad():
+                target = decode_latent(self.teacher.vae, z)  # the teacher's own decoder, on the same crop
+            out = decode_latent(self.teacher.vae, z, self.model)
+            l1 = (out - target).abs().mean()
+            loss = loss + weight * l1
+            terms[name] = float(l1.detach())
+            if kind == "lidar_z":
+                student_lidar = out
+        if float(s["lidar_target_weight"]) > 0:
+            if student_lidar is None:
+                raise ConfigError("training.lidar_target_weight needs lidar_latent_weight > 0")
+            f = self.model.upscale
+            lidar = batch["lidar"][..., rows.start * f if rows.start is not None else None:
+                                   rows.stop * f if rows.stop is not None else None,
+                                   cols.start * f if cols.start is not None else None:
+                                   cols.stop * f if cols.stop is not None else None].to(self.device)
+            target_l1 = (student_lidar - lidar).abs().mean()
+            loss = loss + float(s["lidar_target_weight"]) * target_l1
+            terms["l1_target"] = float(target_l1.detach())
+        # log.csv has one fixed header: its ``l1`` column holds the mean distillation L1 (both terms on the bar)
+        distil = [terms[k] for k in ("l1_lidar", "l1_pred") if k in terms]
+        return loss, dict(terms, loss=float(loss.detach()), l1=sum(distil) / max(1, len(distil)))
+
+    # -- validation ----------------------------------------------------------------------------
+    @torch.no_grad()
+    def _score(self, decoder: nn.Module) -> ValResult:
+        """Decode the validation frames' single-step latents with ``decoder`` and score them."""
+        pred = self.val_latents["pred_z"]
+        batch = int(self.config["validation"]["batch_size"])
+        decoder = None if decoder is self.teacher.vae else decoder
+        bevs = []
+        for s in range(0, len(pred), batch):
+            z = torch.from_numpy(np.asarray(pred[s:s + batch], dtype=np.float32)).to(self.device)
+            z = z.contiguous(memory_format=self.memory_format)
+            bevs.extend(decode_latent(self.teacher.vae, z, decoder).float().clamp(0, 1)[:, 0].cpu().numpy())
+        result = score_thresholds(bevs, self.val_gts, self.config["validation"]["thresholds"])
+        result["n_frames"] = len(bevs)
+        return result
+
+    def run_validation(self) -> tuple[ValResult, nn.Module]:
+        student = self.ema_copies()["decoder"]
+        return self._score(student), student
+
+    def save_best(self, decoder: nn.Module, result: ValResult) -> None:
+        best = self.run_dir / "best"
+        decoder.save_pretrained(str(best), safe_serialization=True)
+        scores = {k: v for k, v in result.items() if k != "per_threshold"}
+        (best / "val_scores.json").write_text(json.dumps(
+            dict(scores, step=self.step, per_threshold=result["per_threshold"],
+                 teacher={k: v for k, v in self.teacher_val.items() if k != "per_threshold"}), indent=2))
+
+    def save_final(self) -> None:
+        self.ema_copies()["decoder"].save_pretrained(str(self.run_dir / "final"), safe_serialization=True)
+        self.summary["final"] = str(self.run_dir / "final")
+        self.summary["teacher_val"] = {k: v for k, v in self.teacher_val.items() if k != "per_threshold"}
+        best_scores = self.run_dir / "best" / "val_scores.json"
+        if best_scores.is_file():
+            self.summary["best_val"] = {k: v for k, v in json.loads(best_scores.read_text()).items()
+                                        if k != "per_threshold"}
+
+
+def train_decoder(config_path: str | Path, resume: bool = False, progress: bool = True,
+                  overrides: dict[str, Any] | None = None, build_cache_only: bool = False) -> dict[str, Any]:
+    """Run (or resume) decoder distillation; returns a summary dict (best validation scores, paths)."""
+    return DecoderTrainer(config_path, resume, progress, overrides, build_cache_only).run()
+
+
+def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: float | None = None,
+                      overrides: dict[str, Any] | None = None) -> Path:
+    """:func:`assemble_model_dir` of a config's teacher and ``RUN_DIR/best`` (its validation threshold by default)."""
+    from radarsfd_core.training.config import deep_merge, load_config
+
+    config = load_config(config_path, DECODER_DEFAULTS)
+    config = deep_merge(config, overrides) if overrides else config
+    best = Path(config["run_dir"]) / "best"
+    scores_file = best / "val_scores.json"
+    if not scores_file.is_file():
+        raise CheckpointError(f"assemble: {best} has no val_scores.json (train first: radarsfd train-decoder --config {config_path})")
+    scores = json.loads(scores_file.read_text())
+    info = dict(config=config_reference(config_path), step=scores.get("step"),
+                val={k: scores[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold", "n_frames")},
+                teacher_val=scores.get("teacher"))
+    return assemble_model_dir(config["teacher"]["path"], best, out_dir,
+                              scores["threshold"] if threshold is None else threshold, info)
+
+
+def assemble_model_dir(teacher_dir: str | Path, decoder_dir: str | Path, out_dir: str | Path,
+                       point_threshold: float | None = None, info: dict[str, Any] | None = None,
+                       export: bool = True) -> Path:
+    """``out_dir`` = the teacher's components (vae, unet, scheduler, pipeline_config) + ``decoder/``.
+
+    ``point_threshold`` replaces the teacher's (calibrate it with the new decoder on validation);
+    ``info`` is merged into ``pipeline_config.json``'s provenance under ``decoder``. With ``export``
+    the ONNX graphs are written (and self-tested) by :func:`export_graphs`. The teacher directory is
+    only read.
+    """
+    teacher_dir, decoder_dir, out_dir = Path(teacher_dir), Path(decoder_dir), Path(out_dir)
+    if out_dir.resolve() == teacher_dir.resolve():
+        raise ConfigError(f"assemble: the output {out_dir} is the teacher directory; choose another")
+    if out_dir.exists():
+        raise ConfigError(f"assemble: {out_dir} exists; remove it first")
+    decoder = PixelShuffleDecoder.from_pretrained(str(decoder_dir), use_safetensors=True, local_files_only=True)
+    config = load_pipeline_config(teacher_dir)
+    out_dir.mkdir(parents=True)
+    try:
+        for comp in ("vae", "unet", "scheduler", "cond_encoder"):
+            if (teacher_dir / comp).is_dir():
+                shutil.copytree(teacher_dir / comp, out_dir / comp)
+        decoder.save_pretrained(str(out_dir / "decoder"), safe_serialization=True)
+        new_info = dict(config.info, decoder=dict(info or {}, source=config_reference(decoder_dir),
+                                                  teacher=config_reference(teacher_dir)))
+        config = replace(config, info=new_info,
+                         point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
+        write_pipeline_config(out_dir, config)
+        RadarSFDPipeline.from_pretrained(out_dir)  # the assembled directory loads (decoder fits the vae)
+        if export:
+            from radarsfd_core.model.backends.graphs import export_graphs
+
+            export_graphs(out_dir)
+    except (CheckpointError, ConfigError):
+        shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+    return out_dir

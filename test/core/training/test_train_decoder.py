@@ -1,0 +1,98 @@
+"""Decoder distillation on a tiny teacher: latents computed once, the folded start, training, resume,
+the best decoder, and a model directory assembled from it (decoder component, exported graphs)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.backends import load_backend
+from radarsfd_core.model.backends.graphs import verify_graphs
+from radarsfd_core.model.models._loading import load_diffusers_dir
+from radarsfd_core.model.models.pixel_shuffle_decoder import PixelShuffleDecoder
+from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
+from radarsfd_core.training.train_decoder import DecoderTrainer, assemble_from_run, train_decoder
+
+REPO = Path(__file__).resolve().parents[3]
+CONFIG = REPO / "config" / "train_decoder_cpu.yaml"
+
+
+@pytest.fixture(scope="module")
+def teacher_dir(tmp_path_factory) -> Path:
+    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero")
+    with torch.no_grad():
+        pipe.vae.decoder.layers[-1].bias.fill_(0.5)  # a mid-range BEV, so the distillation targets vary
+    return pipe.save_pretrained(tmp_path_factory.mktemp("teacher") / "teacher")
+
+
+def _overrides(tmp_path: Path, pairs: Path, teacher: Path, **training) -> dict:
+    return {
+        "run_dir": str(tmp_path / "run"),
+        "teacher": {"path": str(teacher)},
+        "decoder_latents": {"dir": str(tmp_path / "cache")},
+        "data": {"source": "npz", "npz_dir": str(pairs), "every": 1, "val_every": 1, "max_val_frames": 2},
+        "model": {"preset": "tiny", "init": "fold"},
+        "training": dict(dict(batch_size=2, max_steps=3, warmup_steps=1, val_every_steps=2, checkpoint_every_steps=2,
+                              latent_crop=[8, 16], log_every=1), **training),
+        "validation": {"thresholds": [0.3, 0.5], "batch_size": 2},
+    }
+
+
+def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=3, n=2)
+    over = _overrides(tmp_path, pairs, teacher_dir)
+    first = train_decoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
+    assert first["step"] == 2
+    resumed = train_decoder(CONFIG, resume=True, progress=False, overrides=over)
+    assert resumed["step"] == 3 and resumed["resumed_from"].endswith("step_0000002")
+    run = tmp_path / "run"
+    # the latents were computed once and read back on resume (one cache per pair list: train, validation)
+    caches = sorted(p for p in (tmp_path / "cache").iterdir() if p.is_dir())
+    assert len(caches) == 2 and all(json.loads((c / "meta.json").read_text())["n_done"] > 0 for c in caches)
+    teacher_val = json.loads((run / "teacher_val.json").read_text())
+    best = json.loads((run / "best" / "val_scores.json").read_text())
+    assert best["n_frames"] == teacher_val["n_frames"] == 2 and best["teacher"]["cd_mean"] == teacher_val["cd_mean"]
+    log = (run / "log.csv").read_text()
+    header = log.splitlines()[0].split(",")
+    train_rows = [row.split(",") for row in log.splitlines()[1:] if ",train," in row]
+    assert train_rows and all(float(row[header.index("l1")]) >= 0 for row in train_rows) and ",val," in log
+    student = load_diffusers_dir(PixelShuffleDecoder, run / "best", "decoder")
+    assert student.upscale == 8
+
+    out = assemble_from_run(CONFIG, tmp_path / "fastdec", overrides=over)
+    verify_graphs(out)
+    cfg = json.loads((out / "pipeline_config.json").read_text())
+    assert cfg["point_threshold"] == best["threshold"] and cfg["info"]["decoder"]["val"]["cd_mean"] == best["cd_mean"]
+    radar = np.random.default_rng(0).integers(0, 256, (1, 256, 64), dtype=np.uint8)
+    ref = load_backend(out, "torch", precision="float32")(radar)
+    got = load_backend(out, "onnxruntime")(radar)
+    assert np.abs(ref.bev - got.bev).max() < 1e-4
+    with pytest.raises(ConfigError, match="exists"):
+        assemble_from_run(CONFIG, out, overrides=over)
+
+
+def test_folded_start_matches_the_teacher_away_from_the_crop_border(tmp_path, make_npz_pairs, teacher_dir):
+    """Step 0 of the distillation: the folded student already gives the teacher's output inside the crop."""
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    trainer = DecoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, teacher_dir))
+    trainer.prepare()
+    modules, student = trainer.build_model()
+    z = torch.from_numpy(np.asarray(trainer.train_latents["pred_z"][:2], dtype=np.float32))
+    from radarsfd_core.model.models.conditioning import decode_latent
+
+    with torch.no_grad():
+        ref = decode_latent(trainer.teacher.vae, z)
+        got = decode_latent(trainer.teacher.vae, z, student.eval())
+    assert ref.std() > 1e-3
+    torch.testing.assert_close(got[..., 1:-1, 1:-1], ref[..., 1:-1, 1:-1], rtol=0, atol=2e-5)
+
+
+def test_assemble_without_a_trained_decoder_is_a_clear_error(tmp_path, make_npz_pairs, teacher_dir):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    with pytest.raises(CheckpointError, match="train first"):
+        assemble_from_run(CONFIG, tmp_path / "out", overrides=_overrides(tmp_path, pairs, teacher_dir))
