@@ -20,6 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--radarhd", type=Path, default=None, help="RadarHD clone root (default: $RADARSFD_RADARHD or ../shared/radarhd)")
     parser.add_argument("--thresholds", default=",".join(map(str, DEFAULT_THRESHOLDS)), help="comma-separated candidates in [0, 1)")
     parser.add_argument("--every", type=int, default=10, help="every N-th validation frame")
+    parser.add_argument("--steps", type=int, default=None, help="sampling steps to calibrate (default: the model's)")
+    parser.add_argument("--samples", type=int, default=None, help="ensemble size K to calibrate (default: the model's)")
+    parser.add_argument("--seed", type=int, default=0, help="ensemble seed")
     parser.add_argument("--write", action="store_true", help="store the best threshold in the model's pipeline_config.json")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -33,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError:
         raise ConfigError(f"--thresholds: expected comma-separated numbers, got {args.thresholds!r}") from None
     result = calibrate_point_threshold(args.model, args.radarhd, thresholds, every=args.every, write=args.write,
-                                       progress=not args.no_progress)
+                                       progress=not args.no_progress, steps=args.steps, samples=args.samples,
+                                       seed=args.seed)
     print(format_calibration(result))
     return 0

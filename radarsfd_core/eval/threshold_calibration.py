@@ -12,11 +12,17 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple, Sequence
+
+import numpy as np
 
 from radarsfd_core.errors import ConfigError
 
-__all__ = ["DEFAULT_THRESHOLDS", "ThresholdCalibration", "calibrate_point_threshold", "format_calibration"]
+if TYPE_CHECKING:
+    from radarsfd_core.frame_processing import FrameProcessor
+
+__all__ = ["DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold", "check_thresholds",
+           "format_calibration", "validation_outputs"]
 
 DEFAULT_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3)
 
@@ -32,6 +38,50 @@ class ThresholdCalibration(NamedTuple):
     written_to: Path | None
 
 
+class ValidationOutputs(NamedTuple):
+    """One model setting's outputs on the validation frames, with their lidar images."""
+
+    bevs: list[np.ndarray]  # float32 (256, 512) ensemble means
+    spreads: list[np.ndarray]  # float32 (256, 512) ensemble standard deviations
+    lidars: list[np.ndarray]  # uint8 (256, 512) lidar polar images
+    inference_ms: list[float]  # model time of each frame
+    val_trajs: list[int]
+
+
+def validation_outputs(processor: "FrameProcessor", radarhd_root: str | Path | None = None, every: int = 10,
+                       progress: bool = True) -> ValidationOutputs:
+    """Densify every ``every``-th frame of the validation trajectories with ``processor``'s settings.
+
+    The validation trajectories are held-out *training* trajectories (``train_val_trajectories``),
+    never test ones: every choice made from these outputs stays off the test split.
+    """
+    from tqdm import tqdm
+
+    from radarsfd_core.io.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
+
+    if every < 1:
+        raise ConfigError(f"every: expected >= 1, got {every}")
+    root = Path(radarhd_root) if radarhd_root is not None else default_radarhd_root()
+    _, val_trajs = train_val_trajectories(root)
+    pairs = list_pairs(root, "train", trajs=val_trajs, every=every)
+    out = ValidationOutputs([], [], [], [], list(val_trajs))
+    for pair in tqdm(pairs, desc="validation frames", unit="frame", disable=not progress):
+        result = processor.densify_bev(load_png(pair.radar_path))
+        out.bevs.append(result.bev)
+        out.spreads.append(result.spread)
+        out.inference_ms.append(result.timings.inference_ms)
+        out.lidars.append(load_png(pair.lidar_path))
+    return out
+
+
+def check_thresholds(thresholds: Sequence[float]) -> list[float]:
+    """Sorted unique candidates, each in [0, 1) (ConfigError otherwise)."""
+    candidates = sorted({float(t) for t in thresholds})
+    if not candidates or any(not 0.0 <= t < 1.0 for t in candidates):
+        raise ConfigError(f"thresholds: expected values in [0, 1), got {list(thresholds)}")
+    return candidates
+
+
 def calibrate_point_threshold(
     model_dir: str | Path,
     radarhd_root: str | Path | None = None,
@@ -39,37 +89,39 @@ def calibrate_point_threshold(
     every: int = 10,
     write: bool = False,
     progress: bool = True,
+    steps: int | None = None,
+    samples: int | None = None,
+    seed: int = 0,
 ) -> ThresholdCalibration:
-    """Sweep ``thresholds`` on the validation frames of ``radarhd_root`` (module docstring)."""
-    from tqdm import tqdm
+    """Sweep ``thresholds`` on the validation frames of ``radarhd_root`` (module docstring).
 
+    ``steps`` / ``samples``: the sampling setting to calibrate (default: the model's); ``write``
+    stores the threshold only for the model's own default setting, the one its threshold serves.
+    """
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.io.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
     from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config, write_pipeline_config
     from radarsfd_core.training.validation import score_thresholds
 
-    candidates = sorted({float(t) for t in thresholds})
-    if not candidates or any(not 0.0 <= t < 1.0 for t in candidates):
-        raise ConfigError(f"thresholds: expected values in [0, 1), got {list(thresholds)}")
+    candidates = check_thresholds(thresholds)
     if every < 1:
         raise ConfigError(f"every: expected >= 1, got {every}")
-    processor = FrameProcessor(model_dir)  # checks the model directory before any data is read
-    root = Path(radarhd_root) if radarhd_root is not None else default_radarhd_root()
-    _, val_trajs = train_val_trajectories(root)
-    pairs = list_pairs(root, "train", trajs=val_trajs, every=every)
-    bevs, lidars = [], []
-    for pair in tqdm(pairs, desc="validation frames", unit="frame", disable=not progress):
-        bevs.append(processor.densify_bev(load_png(pair.radar_path)).bev)
-        lidars.append(load_png(pair.lidar_path))
-    sweep: dict[str, Any] = score_thresholds(bevs, lidars, candidates)
+    # checks the model directory and the setting before any data is read
+    processor = FrameProcessor(model_dir, steps=steps, samples=samples, seed=seed)
+    cfg = processor.backend.config
+    if write and (processor.settings.steps, processor.settings.samples) != (cfg.num_inference_steps, cfg.ensemble_size):
+        raise ConfigError(f"write: the model's threshold serves its default setting ({cfg.num_inference_steps} "
+                          f"step(s), K = {cfg.ensemble_size}); calibrate that one, or do not write")
+    outputs = validation_outputs(processor, radarhd_root, every, progress)
+    sweep: dict[str, Any] = score_thresholds(outputs.bevs, outputs.lidars, candidates)
+    frames, val_trajs = len(outputs.bevs), outputs.val_trajs
     written = None
     if write:
         config = load_pipeline_config(processor.model_dir)
         info = {**config.info, "threshold_sweep": {
-            "frames": len(pairs), "val_trajs": list(val_trajs), "every": every,
+            "frames": frames, "val_trajs": list(val_trajs), "every": every,
             "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()}}}
         written = write_pipeline_config(processor.model_dir, replace(config, point_threshold=float(sweep["threshold"]), info=info))
-    return ThresholdCalibration(float(sweep["threshold"]), sweep["per_threshold"], len(pairs), list(val_trajs), every, written)
+    return ThresholdCalibration(float(sweep["threshold"]), sweep["per_threshold"], frames, list(val_trajs), every, written)
 
 
 def format_calibration(result: ThresholdCalibration) -> str:

@@ -47,3 +47,12 @@ def test_calibrate_refuses_bad_input_before_work(model_dir, tmp_path, capsys):
     assert main(["calibrate-threshold", "--model", str(tmp_path / "none"), "--write"]) == 2
     assert "model_dir" in capsys.readouterr().err
     assert (model_dir / PIPELINE_CONFIG_NAME).read_text() == original
+
+
+def test_calibrate_writes_only_the_models_own_setting(radarhd_root, model_dir, capsys):
+    """A threshold found for K = 4 must not overwrite the one the model's default (K = 1) uses."""
+    original = (model_dir / PIPELINE_CONFIG_NAME).read_text()
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "400",
+                 "--thresholds", "0.3", "--samples", "4", "--write", "--no-progress"]) == 2
+    assert "write: the model's threshold serves its default setting" in capsys.readouterr().err
+    assert (model_dir / PIPELINE_CONFIG_NAME).read_text() == original

@@ -1,0 +1,119 @@
+"""Which sampling setting to use, chosen on validation: steps x K x threshold, with reliability.
+
+    python benchmarks/sampler_sweep.py --model models/radarsfd-cpu-s --settings 1x1,4x1,1x4 \\
+        --model models/radarsfd-cpu-s-regressor --settings 1x1 --out docs/sampler_sweep.json
+
+For every (model, steps x K) the validation frames (every ``--every``-th frame of the held-out
+*training* trajectories, never the test split) are densified once through ``FrameProcessor`` (the
+node's path, default backend), every candidate threshold is scored with the RadarHD protocol, and at
+the setting's best threshold the reliability of the published point confidence (within 0.1 m of a
+lidar point) and of the occupancy cell probabilities is measured (``radarsfd_core.eval.reliability``).
+Writes the JSON, a markdown table, and two reliability diagrams next to the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from radarsfd_core.eval.reliability import (
+    ReliabilityCounts,
+    cell_reliability_counts,
+    plot_reliability,
+    point_reliability_counts,
+)
+from radarsfd_core.eval.threshold_calibration import check_thresholds, validation_outputs
+from radarsfd_core.frame_processing import FrameProcessor
+from radarsfd_core.training.validation import score_thresholds
+
+DEFAULT_THRESHOLDS = "0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.3,0.4,0.5,0.6,0.7"
+
+
+def parse_settings(text: str) -> list[tuple[int, int]]:
+    """``"1x1,4x1,1x4"`` -> [(steps, K), ...]."""
+    out = []
+    for item in text.split(","):
+        steps, k = item.lower().split("x")
+        out.append((int(steps), int(k)))
+    return out
+
+
+def sweep_one(model: str, steps: int, k: int, thresholds: list[float], every: int, radarhd: str | None,
+              seed: int) -> dict:
+    processor = FrameProcessor(model, steps=steps, samples=k, seed=seed)
+    t0 = time.perf_counter()
+    outputs = validation_outputs(processor, radarhd, every, progress=True)
+    wall_s = time.perf_counter() - t0
+    sweep = score_thresholds(outputs.bevs, outputs.lidars, thresholds)
+    thr = float(sweep["threshold"])
+    points, cells = ReliabilityCounts(), ReliabilityCounts()
+    for bev, spread, lidar in zip(outputs.bevs, outputs.spreads, outputs.lidars):
+        point_reliability_counts(bev, spread, thr, lidar, points)
+        cell_reliability_counts(bev, thr, lidar, cells, processor.settings.occupancy_resolution_m,
+                                processor.settings.occupancy_extent_m, processor.settings.field_of_view_deg)
+    return dict(
+        model=Path(model).name, steps=steps, samples=k, seed=seed, backend=processor.backend.name,
+        precision=processor.precision, frames=len(outputs.bevs), val_trajs=outputs.val_trajs, every=every,
+        threshold=thr, cd_mean=sweep["cd_mean"], cd_median=sweep["cd_median"], mhd_mean=sweep["mhd_mean"],
+        mhd_median=sweep["mhd_median"],
+        per_threshold={str(t): v for t, v in sweep["per_threshold"].items()},
+        inference_ms_median=float(np.median(outputs.inference_ms)), wall_s=wall_s,
+        point_reliability=points.summary(), cell_reliability=cells.summary(),
+    )
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| model | steps | K | threshold | CD mean | CD median | MHD mean | MHD median | point ECE | cell ECE | model ms (median) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['model']} | {r['steps']} | {r['samples']} | {r['threshold']} | {r['cd_mean']:.3f} | "
+                     f"{r['cd_median']:.3f} | {r['mhd_mean']:.3f} | {r['mhd_median']:.3f} | "
+                     f"{r['point_reliability']['ece']:.3f} | {r['cell_reliability']['ece']:.4f} | "
+                     f"{r['inference_ms_median']:.0f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", action="append", required=True, help="model directory (repeat; each takes the "
+                        "--settings that follow it)")
+    parser.add_argument("--settings", action="append", required=True, help="comma-separated STEPSxK, e.g. 1x1,1x4")
+    parser.add_argument("--thresholds", default=DEFAULT_THRESHOLDS)
+    parser.add_argument("--every", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--radarhd", default=None)
+    parser.add_argument("--out", type=Path, required=True, help="JSON path (plots and table beside it)")
+    args = parser.parse_args()
+    if len(args.model) != len(args.settings):
+        parser.error("give one --settings after each --model")
+    thresholds = check_thresholds([float(t) for t in args.thresholds.split(",")])
+    rows = []
+    for model, settings in zip(args.model, args.settings):
+        for steps, k in parse_settings(settings):
+            row = sweep_one(model, steps, k, thresholds, args.every, args.radarhd, args.seed)
+            rows.append(row)
+            print(f"{row['model']} {steps} step(s) K={k}: thr {row['threshold']} CD {row['cd_mean']:.4f} "
+                  f"MHD {row['mhd_mean']:.4f} point ECE {row['point_reliability']['ece']:.3f} "
+                  f"cell ECE {row['cell_reliability']['ece']:.4f} ({row['inference_ms_median']:.0f} ms/frame)",
+                  flush=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    doc = dict(machine=dict(cpu=platform.processor() or platform.machine(), python=platform.python_version()),
+               split="validation (held-out training trajectories)", rows=rows)
+    args.out.write_text(json.dumps(doc, indent=1))
+    table = markdown(rows)
+    args.out.with_suffix(".md").write_text(table + "\n")
+    label = lambda r: f"{r['model']} {r['steps']}x{r['samples']}"  # noqa: E731
+    plot_reliability({label(r): r["point_reliability"] for r in rows}, args.out.with_name(args.out.stem + "_points.png"),
+                     "point confidence: fraction within 0.1 m of lidar (validation)")
+    plot_reliability({label(r): r["cell_reliability"] for r in rows}, args.out.with_name(args.out.stem + "_cells.png"),
+                     "occupancy cells: fraction holding lidar (validation)")
+    print(table)
+
+
+if __name__ == "__main__":
+    main()
