@@ -1,6 +1,6 @@
 """Time the post-processing of one densified BEV: threshold -> polar uint8, points, confidence, occupancy.
 
-Usage: python benchmarks/bench_postprocess.py OUT.json [--frames 300] [--radarhd ROOT]
+Usage: python benchmarks/bench_postprocess.py OUT.json [--frames 300] [--radarhd ROOT] [--before DIR]
 
 Input BEVs are RadarHD validation lidar frames (trajectories 119 / 133) blurred to a continuum of
 values when ``--radarhd`` (or ``../shared/radarhd``) is there, else seeded random blobs; the cost
@@ -10,16 +10,24 @@ FrameProcessor's default (0.05 m, 10.8 m, the radar's 140 deg field of view) plu
 time spent waiting for a core on a shared machine does not inflate) and writes them, with the
 machine and its load, as JSON.
 The first frame of a geometry builds its lookup tables; it is timed separately (``first_ms``).
+
+``--before DIR`` (e.g. ``git archive <commit> radarsfd_core | tar -x -C DIR``) also times that
+checkout's ``postprocess`` in the same process, frame by frame alternating with this one (which
+goes first alternates too), so both see the same machine load; its outputs are checked equal to
+this code's on every frame and the JSON gets ``before`` figures and the speed-up.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -47,13 +55,43 @@ def _bevs(radarhd: Path | None, n: int) -> tuple[list[np.ndarray], str]:
     return bevs, f"seeded random blobs ({n})"
 
 
+def _load_before(root: Path) -> tuple[ModuleType, ModuleType]:
+    """``radarsfd_core.postprocess`` and ``radarsfd_core.radar.geometry`` of the checkout in ``root``,
+    imported beside this code's (its modules keep their own globals once loaded)."""
+    def ours() -> dict[str, ModuleType]:
+        return {k: m for k, m in sys.modules.items() if k == "radarsfd_core" or k.startswith("radarsfd_core.")}
+
+    saved = ours()
+    for name in saved:
+        del sys.modules[name]
+    sys.path.insert(0, str(root))
+    try:
+        post = importlib.import_module("radarsfd_core.postprocess")
+        geometry = importlib.import_module("radarsfd_core.radar.geometry")
+        if not str(Path(post.__file__).resolve()).startswith(str(root)):
+            raise SystemExit(f"--before {root}: imported {post.__file__} instead")
+    finally:
+        sys.path.remove(str(root))
+        for name in ours():
+            del sys.modules[name]
+        sys.modules.update(saved)
+    return post, geometry
+
+
+def _same_outputs(a, b) -> bool:
+    return (all(np.array_equal(x, y) and x.dtype == y.dtype for x, y in zip(a[:3], b[:3]))
+            and np.array_equal(a.occupancy.data, b.occupancy.data) and a.occupancy.origin_xy == b.occupancy.origin_xy)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, help="JSON file to write")
     parser.add_argument("--frames", type=int, default=300, help="timed frames per grid (default 300)")
     default_root = Path(__file__).resolve().parents[2] / "shared" / "radarhd"
     parser.add_argument("--radarhd", type=Path, default=default_root, help="RadarHD root for real frames")
+    parser.add_argument("--before", type=Path, default=None, help="checkout whose postprocess to time alongside")
     args = parser.parse_args()
+    before = _load_before(args.before.resolve()) if args.before is not None else None
 
     bevs, source = _bevs(args.radarhd, 8)
     rng = np.random.default_rng(1)
@@ -61,32 +99,55 @@ def main() -> int:
     grids = {"radar_fov_140": (0.05, RANGE_MAX_M, 2 * AZIMUTH_LIMIT_DEG), "full_180": (0.05, RANGE_MAX_M, 180.0)}
     results: dict[str, object] = {}
     for name, grid in grids.items():
+        variants = {"this": postprocess}
         _occupancy_lookup.cache_clear()
         polar_points_table.cache_clear()
         start = time.perf_counter()
         postprocess(bevs[0], spreads[0], _THRESHOLD, *grid)
-        first_ms = (time.perf_counter() - start) * 1e3
-        samples = np.empty(args.frames)
-        cpu = np.empty(args.frames)
-        points = []
+        first = {"this": (time.perf_counter() - start) * 1e3}
+        if before is not None:
+            variants["before"] = before[0].postprocess
+            before[1]._occupancy_lookup.cache_clear()
+            before[1].polar_points_table.cache_clear()
+            start = time.perf_counter()
+            before[0].postprocess(bevs[0], spreads[0], _THRESHOLD, *grid)
+            first["before"] = (time.perf_counter() - start) * 1e3
+        wall = {v: np.empty(args.frames) for v in variants}
+        cpu = {v: np.empty(args.frames) for v in variants}
+        points, identical = [], True
         for i in range(args.frames):
             b, s = bevs[i % len(bevs)], spreads[i % len(bevs)]
-            start, start_cpu = time.perf_counter(), time.thread_time()
-            out = postprocess(b, s, _THRESHOLD, *grid)
-            samples[i], cpu[i] = time.perf_counter() - start, time.thread_time() - start_cpu
-            points.append(len(out.points))
-        ms, cpu_ms = samples * 1e3, cpu * 1e3
-        results[name] = {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
-                         "cpu_median_ms": float(np.median(cpu_ms)),
-                         "first_ms": first_ms, "frames": args.frames, "median_points": float(np.median(points)),
-                         "grid": {"resolution_m": grid[0], "extent_m": grid[1], "field_of_view_deg": grid[2]}}
-        print(f"{name:<14} median {np.median(ms):6.3f} ms  p95 {np.percentile(ms, 95):6.3f} ms  "
-              f"CPU median {np.median(cpu_ms):6.3f} ms  "
-              f"first frame {first_ms:7.1f} ms  ({int(np.median(points))} points)")
+            outs = {}
+            for v in (list(variants) if i % 2 == 0 else list(variants)[::-1]):
+                start, start_cpu = time.perf_counter(), time.thread_time()
+                outs[v] = variants[v](b, s, _THRESHOLD, *grid)
+                wall[v][i], cpu[v][i] = time.perf_counter() - start, time.thread_time() - start_cpu
+            points.append(len(outs["this"].points))
+            if before is not None:
+                identical = identical and _same_outputs(outs["this"], outs["before"])
+        results[name] = {}
+        for v in variants:
+            ms, cpu_ms = wall[v] * 1e3, cpu[v] * 1e3
+            entry = {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
+                     "cpu_median_ms": float(np.median(cpu_ms)), "first_ms": first[v], "frames": args.frames,
+                     "median_points": float(np.median(points)),
+                     "grid": {"resolution_m": grid[0], "extent_m": grid[1], "field_of_view_deg": grid[2]}}
+            if v == "this":
+                results[name].update(entry)
+            else:
+                results[name]["before"] = entry
+            print(f"{name:<14} {v:<6} median {np.median(ms):6.3f} ms  p95 {np.percentile(ms, 95):6.3f} ms  "
+                  f"CPU median {np.median(cpu_ms):6.3f} ms  first frame {first[v]:7.1f} ms  ({int(np.median(points))} points)")
+        if before is not None:
+            ratio = results[name]["before"]["cpu_median_ms"] / results[name]["cpu_median_ms"]
+            results[name]["cpu_speedup_over_before"] = ratio
+            results[name]["outputs_identical_to_before"] = identical
+            print(f"{name:<14} CPU speed-up over before {ratio:.2f}x, outputs identical: {identical}")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     results["machine"] = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                           "load_average_1min": load, "python": platform.python_version(), "numpy": np.__version__,
-                          "input": source, "threads": os.environ.get("OMP_NUM_THREADS", "unset")}
+                          "input": source, "threads": os.environ.get("OMP_NUM_THREADS", "unset"),
+                          "before": str(args.before) if args.before is not None else None}
     print(f"input: {source}; load average {load:.1f} on {os.cpu_count()} cores (a shared machine inflates p95)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")

@@ -2,9 +2,15 @@
 
 The last stage of :class:`radarsfd_core.frame_processing.FrameProcessor`, kept apart so it is one
 function of arrays (no model) with every per-pixel lookup precomputed per geometry in
-:mod:`radarsfd_core.radar.geometry`; about 2.5 ms a frame on an idle 2-core Xeon (``benchmarks/bench_postprocess.py``, docs/evaluation.md).
+:mod:`radarsfd_core.radar.geometry`; timed by ``benchmarks/bench_postprocess.py`` (docs/evaluation.md).
 
-Points: every BEV pixel strictly above the point threshold (:func:`geometry.polar_uint8`), at the
+Two forms give the same bits. The shipped model's BEV is 94-96 % exact zeros (its decoder output
+is clamped to [0, 1]); where under a quarter of the pixels are above 0 and the threshold is >= 0,
+only those pixels are visited: they hold every point, and a cell without one reads 0 (free), so
+the cell maxima are scattered from them (:func:`geometry.occupancy_cell_max_positive`) and only
+the touched cells are mapped. Any other BEV takes the dense form (every cell's pixel set gathered).
+
+Points: every BEV pixel strictly above the point threshold (:func:`geometry.point_mask`), at the
 (x, y, 0) of its polar node (:func:`geometry.polar_points_table`), in polar row-major order.
 
 Confidence (the published ``intensity``): the ensemble mean times one minus the normalised
@@ -32,11 +38,14 @@ from radarsfd_core.radar.geometry import (
     LIDAR_AZ_BINS,
     N_RANGE,
     OccupancyGridArray,
+    OccupancyLookup,
+    mask_uint8,
     occupancy_cell_max,
+    occupancy_cell_max_positive,
     occupancy_grid_from_cells,
     occupancy_lookup,
+    point_mask,
     polar_points_table,
-    polar_uint8,
 )
 
 __all__ = ["OCCUPIED_MIN", "Postprocessed", "confidence_from_ensemble", "occupancy_probability", "postprocess"]
@@ -46,6 +55,8 @@ OCCUPIED_MIN = 0.51
 #: the largest standard deviation of values in [0, 1]
 _MAX_SPREAD = 0.5
 _BEV_SHAPE = (N_RANGE, LIDAR_AZ_BINS)
+#: below one pixel (or cell) in this many above 0, the sparse forms are the faster ones (benchmarks/bench_postprocess.py)
+_SPARSE_ONE_IN = 4
 
 
 class Postprocessed(NamedTuple):
@@ -105,12 +116,41 @@ def postprocess(
     if not np.isfinite(bev).all():
         raise BevFormatError(f"bev: the model returned {int((~np.isfinite(bev)).sum())} NaN or infinite values")
     lookup = occupancy_lookup(N_RANGE, LIDAR_AZ_BINS, resolution_m, extent_m, field_of_view_deg)
-    polar = polar_uint8(bev, threshold)
-    flat = np.flatnonzero(polar.astype(bool))  # polar row-major order (nonzero is ~4x faster on bool)
+    flat_bev = bev.reshape(-1)
+    positive = _positive_pixels(flat_bev) if threshold >= 0 else None
+    if positive is not None:
+        # a threshold >= 0 keeps no pixel <= 0, and a cell without a positive pixel reads 0
+        flat = positive[point_mask(flat_bev.take(positive), threshold)]
+        polar = np.zeros(_BEV_SHAPE, dtype=np.uint8)
+        polar.reshape(-1)[flat] = 255
+        cell_max = occupancy_cell_max_positive(flat_bev, positive, lookup)
+    else:
+        mask = point_mask(bev, threshold)
+        polar = mask_uint8(mask)
+        flat = np.flatnonzero(mask)  # polar row-major order (nonzero is several times faster on bool than on uint8)
+        cell_max = occupancy_cell_max(bev, lookup)
     points = polar_points_table(N_RANGE, LIDAR_AZ_BINS).take(flat, axis=0)
     point_spread = spread.reshape(-1).take(flat)
     if not np.isfinite(point_spread).all():
         raise BevFormatError("spread: the model returned NaN or infinite values at point pixels")
-    intensity = confidence_from_ensemble(bev.reshape(-1).take(flat), point_spread)
-    cell_prob = occupancy_probability(occupancy_cell_max(bev, lookup), threshold)
-    return Postprocessed(polar, points, intensity, occupancy_grid_from_cells(cell_prob, lookup))
+    intensity = confidence_from_ensemble(flat_bev.take(flat), point_spread)
+    occupancy = _occupancy(cell_max, threshold, lookup)
+    return Postprocessed(polar, points, intensity, occupancy)
+
+
+def _positive_pixels(flat_bev: np.ndarray) -> np.ndarray | None:
+    """Flat indices of the pixels above 0 when they are few (under 1 in :data:`_SPARSE_ONE_IN`), else None."""
+    above = flat_bev > 0
+    if np.count_nonzero(above) * _SPARSE_ONE_IN >= flat_bev.size:
+        return None
+    return np.flatnonzero(above)
+
+
+def _occupancy(cell_max: np.ndarray, threshold: float, lookup: OccupancyLookup) -> OccupancyGridArray:
+    """The grid from the visible cells' maxima; with a threshold >= 0 a cell whose maximum is <= 0
+    reads 0, so where few cells are above 0 only those are mapped and scattered."""
+    if threshold >= 0:
+        touched = np.flatnonzero(cell_max > 0)
+        if touched.size * _SPARSE_ONE_IN < cell_max.size:
+            return occupancy_grid_from_cells(occupancy_probability(cell_max.take(touched), threshold), lookup, touched)
+    return occupancy_grid_from_cells(occupancy_probability(cell_max, threshold), lookup)

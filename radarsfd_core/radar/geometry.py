@@ -38,7 +38,9 @@ __all__ = [
     "cartesian_axes",
     "cartesian_image_to_points",
     "check_polar_image",
+    "mask_uint8",
     "occupancy_cell_max",
+    "occupancy_cell_max_positive",
     "occupancy_from_polar",
     "occupancy_grid_from_cells",
     "occupancy_lookup",
@@ -47,6 +49,7 @@ __all__ = [
     "polar_points_table",
     "polar_uint8",
     "polar_to_cartesian_image",
+    "point_mask",
     "points_to_polar_image",
 ]
 
@@ -74,14 +77,26 @@ def cartesian_axes() -> tuple[np.ndarray, np.ndarray]:
     return np.linspace(0.0, RANGE_MAX_M, CART_X_BINS), np.linspace(-RANGE_MAX_M, RANGE_MAX_M, CART_Y_BINS)
 
 
+def point_mask(bev: np.ndarray, threshold: float) -> np.ndarray:
+    """The one thresholding rule of a predicted BEV: True where ``bev > threshold`` (bool, any shape).
+
+    Its True pixels are the published points, and :func:`polar_uint8` is its image form.
+    """
+    return np.asarray(bev) > threshold
+
+
 def polar_uint8(bev: np.ndarray, threshold: float) -> np.ndarray:
-    """The one thresholding rule of a predicted BEV: uint8 255 where ``bev > threshold``, else 0.
+    """uint8 255 where :func:`point_mask` holds (``bev > threshold``), else 0.
 
     This image is what the RadarHD protocol scores and what the published points are made of;
     any shape (a single BEV or a batch) is kept.
     """
-    mask = np.asarray(bev) > threshold
-    return np.multiply(mask.view(np.uint8), np.uint8(255), dtype=np.uint8)
+    return mask_uint8(point_mask(bev, threshold))
+
+
+def mask_uint8(mask: np.ndarray) -> np.ndarray:
+    """A bool mask as the uint8 image RadarHD scores: 255 where True, else 0."""
+    return np.multiply(np.asarray(mask, dtype=bool).view(np.uint8), np.uint8(255), dtype=np.uint8)
 
 
 @lru_cache(maxsize=4)
@@ -238,17 +253,22 @@ class OccupancyLookup(NamedTuple):
     Every cell in range and field of view has a set of polar pixels: the one under its
     centre and every pixel whose node lands inside it. Cells are grouped by the size ``k`` of
     that set (above 8 rounded up to a power of two, a short set repeating its last member);
-    group ``g`` is a ``(k, n_g)`` table of flat polar indices, its cells in polar order so the
-    gather streams through memory. A frame's per-cell maximum is then one gather and one
-    column-wise max per group instead of a per-cell loop (``np.maximum.reduceat`` spends ~10 ms
-    on the ~70 k small groups of the default grid).
+    group ``g`` is a ``(k, n_g)`` block of flat polar indices, its cells in polar order so the
+    gather streams through memory, and the blocks lie one after the other in ``members``. A
+    frame's per-cell maximum is then one gather and one column-wise max per group instead of a
+    per-cell loop (``np.maximum.reduceat`` spends ~10 ms on the ~70 k small groups of the
+    default grid).
     """
 
     shape: tuple[int, int]  # (rows = y, cols = x)
     origin_xy: tuple[float, float]
     resolution_m: float
     cells: np.ndarray  # flat grid index of every visible cell, in group order
-    groups: tuple[np.ndarray, ...]  # (k, n_g) intp flat polar indices, groups in ``cells`` order
+    members: np.ndarray  # intp flat polar indices, every group's (k, n_g) block raveled, groups in ``cells`` order
+    group_shapes: tuple[tuple[int, int], ...]  # (k, n_g) of every group
+    n_pixels: int  # pixels of the polar image the indices point into
+    free_grid: np.ndarray  # int8 flat grid: 0 on every visible cell, -1 elsewhere (read-only)
+    pixel_cells: np.ndarray  # (m, n_pixels) intp: the cells (positions in ``cells``) each pixel is in, len(cells) = none
 
 
 def occupancy_lookup(
@@ -266,17 +286,67 @@ def occupancy_lookup(
 def occupancy_cell_max(values_flat: np.ndarray, lookup: OccupancyLookup) -> np.ndarray:
     """Per visible cell (``lookup.cells`` order), the largest value of its polar pixel set.
 
-    ``values_flat`` is a polar image (or its ravel), float32.
+    ``values_flat`` is a polar image (or its ravel) of the lookup's size; BevFormatError otherwise.
     """
     flat = values_flat.reshape(-1)
-    return np.concatenate([flat.take(table).max(axis=0) for table in lookup.groups])
+    if flat.size != lookup.n_pixels:
+        raise BevFormatError(f"occupancy: expected a polar image of {lookup.n_pixels} pixels, got {flat.size}")
+    gathered = flat[lookup.members]  # one gather for every group (fancy indexing: faster than take here)
+    out = np.empty(len(lookup.cells), dtype=flat.dtype)
+    start = pos = 0
+    for k, n in lookup.group_shapes:
+        rows, dst = gathered[start:start + k * n].reshape(k, n), out[pos:pos + n]
+        if k == 1:
+            dst[...] = rows[0]
+        elif k <= 8:  # a chain of row maxima: about twice as fast as .max(axis=0) on few rows
+            np.maximum(rows[0], rows[1], out=dst)
+            for j in range(2, k):
+                np.maximum(dst, rows[j], out=dst)
+        else:
+            np.max(rows, axis=0, out=dst)
+        start, pos = start + k * n, pos + n
+    return out
 
 
-def occupancy_grid_from_cells(prob_cells: np.ndarray, lookup: OccupancyLookup) -> OccupancyGridArray:
-    """Occupancy probabilities of the visible cells (0..1) -> the int8 grid, -1 everywhere else."""
-    data = np.full(lookup.shape[0] * lookup.shape[1], -1, dtype=np.int8)
+
+def occupancy_cell_max_positive(values_flat: np.ndarray, positive: np.ndarray, lookup: OccupancyLookup) -> np.ndarray:
+    """``max(occupancy_cell_max(values_flat, lookup), 0)``, from the positive pixels alone.
+
+    ``positive``: the flat indices of every pixel of ``values_flat`` above 0. A cell's largest
+    positive member is its maximum when that is positive, and a cell without one reads 0; so
+    only the positive pixels are scattered (``np.maximum.at`` through ``lookup.pixel_cells``),
+    which is cheap where few are (the shipped model's BEV is 94-96 % exact zeros).
+    """
+    flat = values_flat.reshape(-1)
+    if flat.size != lookup.n_pixels:
+        raise BevFormatError(f"occupancy: expected a polar image of {lookup.n_pixels} pixels, got {flat.size}")
+    out = np.zeros(len(lookup.cells) + 1, dtype=flat.dtype)  # the last slot takes the table's padding
+    values = flat[positive]
+    np.maximum.at(out, lookup.pixel_cells[0][positive], values)
+    if len(lookup.pixel_cells) > 1:  # the pixels in several cells (a few in ten), one call per row
+        several = lookup.pixel_cells[1][positive] < len(lookup.cells)
+        positive, values = positive[several], values[several]
+        for cells_of_pixel in lookup.pixel_cells[1:]:
+            np.maximum.at(out, cells_of_pixel[positive], values)  # numpy 2.4's ufunc.at misreads a broadcast value
+    return out[:-1]
+
+def occupancy_grid_from_cells(
+    prob_cells: np.ndarray, lookup: OccupancyLookup, cell_index: np.ndarray | None = None
+) -> OccupancyGridArray:
+    """Occupancy probabilities of the visible cells (0..1) -> the int8 grid, -1 everywhere else.
+
+    ``cell_index``: where ``prob_cells`` gives only some visible cells, their positions in
+    ``lookup.cells`` order; every other visible cell then reads 0 (free). Scattering only the
+    few cells a mostly-empty BEV touches is the cheap form of the same grid.
+    """
+    if cell_index is None:
+        data = np.full(lookup.shape[0] * lookup.shape[1], -1, dtype=np.int8)
+        cells = lookup.cells
+    else:
+        data = lookup.free_grid.copy()
+        cells = lookup.cells.take(cell_index)
     percent = np.multiply(prob_cells, 100.0, dtype=np.float32)
-    data[lookup.cells] = np.rint(percent, out=percent).astype(np.int8)  # an int8 scatter is the fast one
+    data[cells] = np.rint(percent, out=percent).astype(np.int8)  # an int8 scatter is the fast one
     return OccupancyGridArray(data=data.reshape(lookup.shape), resolution_m=lookup.resolution_m,
                               origin_xy=lookup.origin_xy)
 
@@ -322,4 +392,18 @@ def _occupancy_lookup(n_range: int, n_az: int, resolution_m: float, extent_m: fl
         slots = np.minimum(np.arange(k)[:, None], counts[sel][None, :] - 1)  # (k, n_g), repeat the last member
         groups.append(np.ascontiguousarray(pair_pixel[starts[sel][None, :] + slots], dtype=np.intp))
         order_cells.append(cells[sel])
-    return OccupancyLookup((n_y, n_x), origin, resolution_m, np.concatenate(order_cells), tuple(groups))
+    members = np.concatenate([g.ravel() for g in groups])
+    free_grid = np.where(inside, 0, -1).astype(np.int8)
+    # the inverse: every pixel's cells (a pixel is in a few at most), padded with the slot len(cells)
+    cells = np.concatenate(order_cells)
+    slot_of_cell = np.zeros(n_x * n_y, dtype=np.intp)
+    slot_of_cell[cells] = np.arange(len(cells))
+    by_pixel = np.argsort(pair_pixel, kind="stable")  # pairs come sorted by cell: cells stay ascending per pixel
+    pixel_sorted = pair_pixel[by_pixel]
+    rank = np.arange(len(by_pixel)) - np.searchsorted(pixel_sorted, pixel_sorted, side="left")
+    pixel_cells = np.full((int(rank.max(initial=0)) + 1, n_pix), len(cells), dtype=np.intp)
+    pixel_cells[rank, pixel_sorted] = slot_of_cell[pair_cell[by_pixel]]
+    for table in (members, free_grid, pixel_cells):
+        table.setflags(write=False)
+    return OccupancyLookup((n_y, n_x), origin, resolution_m, cells, members,
+                           tuple((int(g.shape[0]), int(g.shape[1])) for g in groups), n_pix, free_grid, pixel_cells)

@@ -17,8 +17,16 @@ from radarsfd_core.errors import BevFormatError
 from radarsfd_core.frame_processing import OCCUPIED_MIN, FrameProcessor
 from radarsfd_core.io.datasets.radarhd import list_pairs, load_png
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
-from radarsfd_core.postprocess import postprocess
-from radarsfd_core.radar.geometry import RANGE_MAX_M, occupancy_from_polar, polar_axes, polar_uint8
+from radarsfd_core.postprocess import _positive_pixels, postprocess
+from radarsfd_core.radar.geometry import (
+    RANGE_MAX_M,
+    occupancy_cell_max,
+    occupancy_cell_max_positive,
+    occupancy_from_polar,
+    occupancy_lookup,
+    polar_axes,
+    polar_uint8,
+)
 from radarsfd_core.radar.preprocess import AZIMUTH_LIMIT_DEG
 
 GRIDS = [(0.05, RANGE_MAX_M, 180.0), (0.05, RANGE_MAX_M, 2 * AZIMUTH_LIMIT_DEG), (0.1, 5.0, 90.0), (0.02, 3.0, 140.0)]
@@ -164,6 +172,35 @@ def test_identical_on_edge_cases(case):
     spread = rng.random((256, 512)) * 0.5
     for grid in GRIDS:
         _assert_identical(bev, spread, thr, grid)
+
+
+@pytest.mark.parametrize("positive_fraction", [0.0, 0.02, 0.2, 0.3])
+@pytest.mark.parametrize("thr", [-0.05, 0.0, 0.3])
+def test_sparse_and_dense_forms_equal_the_reference(positive_fraction, thr):
+    """BEVs mostly exact zeros (the shipped model's are ~96 %) take the positive-pixel form, others
+    the dense one; both sides of the switch, a negative background and every threshold sign agree."""
+    rng = np.random.default_rng(int(positive_fraction * 100))
+    bev = np.where(rng.random((256, 512)) < positive_fraction, rng.random((256, 512)), 0.0).astype(np.float32)
+    bev[rng.random((256, 512)) < 0.01] = -0.2  # clamp-free outputs can go below 0
+    spread = (rng.random((256, 512)) * 0.5).astype(np.float32)
+    sparse = _positive_pixels(bev.reshape(-1)) is not None
+    assert sparse == (positive_fraction < 0.25)
+    for grid in GRIDS:
+        _assert_identical(bev, spread, thr, grid)
+
+
+def test_positive_cell_max_is_the_cell_max_clipped_at_zero():
+    rng = np.random.default_rng(5)
+    values = np.where(rng.random(256 * 512) < 0.1, rng.random(256 * 512) - 0.3, 0.0).astype(np.float32)
+    positive = np.flatnonzero(values > 0)
+    for grid in GRIDS:
+        lookup = occupancy_lookup(256, 512, *grid)
+        np.testing.assert_array_equal(occupancy_cell_max_positive(values, positive, lookup),
+                                      np.maximum(occupancy_cell_max(values, lookup), 0.0))
+    with pytest.raises(BevFormatError, match="pixels"):
+        occupancy_cell_max(values[:1000], lookup)
+    with pytest.raises(BevFormatError, match="pixels"):
+        occupancy_cell_max_positive(values[:1000], positive[:10], lookup)
 
 
 def test_frame_processor_publishes_the_postprocess_outputs():
