@@ -27,6 +27,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "build-demo-sample": ("radarsfd_core.commands.build_demo_sample", "rebuild the shipped RadarHD sample from a RadarHD clone"),
     "train-autoencoder": ("radarsfd_core.commands.train_autoencoder", "train the BEV autoencoder"),
     "train": ("radarsfd_core.commands.train", "train the latent diffusion denoiser"),
+    "distill-targets": ("radarsfd_core.commands.distill_targets",
+                        "write a teacher setting's masks for distilling it into the single step"),
     "train-decoder": ("radarsfd_core.commands.train_decoder",
                       "distil a cheaper decoder against a model's frozen latent"),
     "export": ("radarsfd_core.commands.export", "write a model directory's ONNX graphs (the onnxruntime backend)"),

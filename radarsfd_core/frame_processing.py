@@ -166,7 +166,8 @@ class FrameProcessor:
             ``bfloat16`` (torch bf16 autocast, fp32 weights).
         torch_threads: intra-op threads, set in the thread that processes (0 / None: the engine's
             default); ONNX Runtime takes the value given here at start-up.
-        point_threshold: BEV value a pixel must exceed to be a point; None = the model's.
+        point_threshold: BEV value a pixel must exceed to be a point; None = the model's, for the
+            setting in use (``PipelineConfig.threshold_for``: a K-sample mean has its own).
         light_threshold: preprocessing threshold (fraction of the frame maximum, RadarHD 0.05).
         occupancy_resolution_m, occupancy_extent_m, field_of_view_deg: the occupancy grid.
 
@@ -219,11 +220,15 @@ class FrameProcessor:
             self.model_dir = None
             self.pipeline = TorchBackend(model)
         cfg = self.pipeline.config
+        steps = cfg.num_inference_steps if steps is None else steps
+        samples = cfg.ensemble_size if samples is None else samples
+        #: True while the threshold is the model's: it then follows steps / samples (``threshold_for``)
+        self._threshold_from_model = point_threshold is None
         self._settings = _validated(FrameSettings(
-            steps=cfg.num_inference_steps if steps is None else steps,
-            samples=cfg.ensemble_size if samples is None else samples,
+            steps=steps,
+            samples=samples,
             seed=seed,
-            point_threshold=cfg.point_threshold if point_threshold is None else point_threshold,
+            point_threshold=cfg.threshold_for(steps, samples) if point_threshold is None else point_threshold,
             light_threshold=light_threshold,
             occupancy_resolution_m=occupancy_resolution_m,
             occupancy_extent_m=occupancy_extent_m,
@@ -256,15 +261,31 @@ class FrameProcessor:
 
     def validate(self, **changes: Any) -> FrameSettings:
         """The settings ``changes`` would give, checked but not applied (ConfigError on a bad one)."""
+        return self._resolve(changes)[0]
+
+    def update(self, **changes: Any) -> FrameSettings:
+        """Validate all ``changes``, then apply them together (a frame in flight keeps its settings).
+
+        ``point_threshold=None`` returns to the model's threshold, which then follows ``steps`` /
+        ``samples`` (the model's per-setting threshold where it has one).
+        """
+        self._settings, self._threshold_from_model = self._resolve(changes)
+        return self._settings
+
+    def _resolve(self, changes: dict[str, Any]) -> tuple[FrameSettings, bool]:
         unknown = sorted(set(changes) - set(FrameSettings._fields))
         if unknown:
             raise ConfigError(f"settings: unknown {unknown}; known: {list(FrameSettings._fields)}")
-        return _validated(self._settings._replace(**changes))
-
-    def update(self, **changes: Any) -> FrameSettings:
-        """Validate all ``changes``, then apply them together (a frame in flight keeps its settings)."""
-        self._settings = self.validate(**changes)
-        return self._settings
+        changes = dict(changes)
+        from_model = self._threshold_from_model
+        if "point_threshold" in changes:
+            from_model = changes["point_threshold"] is None
+        if from_model:
+            merged = self._settings._replace(**{k: v for k, v in changes.items() if k != "point_threshold"})
+            _check_int("steps", merged.steps, 1, MAX_STEPS)
+            _check_int("samples", merged.samples, 1, MAX_SAMPLES)
+            changes["point_threshold"] = self.pipeline.config.threshold_for(merged.steps, merged.samples)
+        return _validated(self._settings._replace(**changes)), from_model
 
     # ------------------------------------------------------------------ frames
     def process_adc(self, cube: np.ndarray) -> FrameResult:

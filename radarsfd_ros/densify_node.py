@@ -305,7 +305,7 @@ class Densifier:
             elif name == "samples" and value == 0:
                 value = None if defaults else model_cfg.ensemble_size
             elif name == "point_threshold" and value < 0:
-                value = None if defaults else model_cfg.point_threshold
+                value = None  # the model's threshold for the steps / samples in use
             elif name == "torch_threads" and defaults and value == 0:
                 value = None
             out[spec.setting] = value

@@ -1,11 +1,13 @@
 """Choose a model's point threshold on the validation split (never test), and store it in the model.
 
 The validation split is the held-out *training* trajectories (``train_val_trajectories``): the
-model densifies every ``every``-th of their frames once, with its default steps and samples,
-through :class:`~radarsfd_core.frame_processing.FrameProcessor` (the node's code); every candidate
+model densifies every ``every``-th of their frames once, with its default steps and samples (or
+the setting asked for), through :class:`~radarsfd_core.frame_processing.FrameProcessor` (the node's code); every candidate
 threshold is scored with the RadarHD protocol; the lowest CD mean wins. ``write`` stores it as
 ``point_threshold`` in ``MODEL/pipeline_config.json`` through :class:`PipelineConfig` (validated,
-the one writer of that file), with the sweep under ``info.threshold_sweep``.
+the one writer of that file), with the sweep under ``info.threshold_sweep``; another setting's
+threshold goes to ``point_thresholds["STEPSxK"]`` (sweep under ``info.threshold_sweeps``), which
+``FrameProcessor`` uses whenever that setting runs with the model's threshold.
 """
 
 from __future__ import annotations
@@ -95,11 +97,12 @@ def calibrate_point_threshold(
 ) -> ThresholdCalibration:
     """Sweep ``thresholds`` on the validation frames of ``radarhd_root`` (module docstring).
 
-    ``steps`` / ``samples``: the sampling setting to calibrate (default: the model's); ``write``
-    stores the threshold only for the model's own default setting, the one its threshold serves.
+    ``steps`` / ``samples``: the sampling setting to calibrate (default: the model's). ``write``
+    stores the model's default setting's threshold as ``point_threshold``, another setting's as its
+    ``point_thresholds["STEPSxK"]`` entry (the default's threshold untouched).
     """
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config, write_pipeline_config
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config, setting_key, write_pipeline_config
     from radarsfd_core.training.validation import score_thresholds
 
     candidates = check_thresholds(thresholds)
@@ -107,20 +110,24 @@ def calibrate_point_threshold(
         raise ConfigError(f"every: expected >= 1, got {every}")
     # checks the model directory and the setting before any data is read
     processor = FrameProcessor(model_dir, steps=steps, samples=samples, seed=seed)
-    cfg = processor.backend.config
-    if write and (processor.settings.steps, processor.settings.samples) != (cfg.num_inference_steps, cfg.ensemble_size):
-        raise ConfigError(f"write: the model's threshold serves its default setting ({cfg.num_inference_steps} "
-                          f"step(s), K = {cfg.ensemble_size}); calibrate that one, or do not write")
     outputs = validation_outputs(processor, radarhd_root, every, progress)
     sweep: dict[str, Any] = score_thresholds(outputs.bevs, outputs.lidars, candidates)
     frames, val_trajs = len(outputs.bevs), outputs.val_trajs
     written = None
     if write:
         config = load_pipeline_config(processor.model_dir)
-        info = {**config.info, "threshold_sweep": {
-            "frames": frames, "val_trajs": list(val_trajs), "every": every,
-            "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()}}}
-        written = write_pipeline_config(processor.model_dir, replace(config, point_threshold=float(sweep["threshold"]), info=info))
+        key = setting_key(processor.settings.steps, processor.settings.samples)
+        record = {"frames": frames, "val_trajs": list(val_trajs), "every": every,
+                  "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()}}
+        best = float(sweep["threshold"])
+        if (processor.settings.steps, processor.settings.samples) == (config.num_inference_steps, config.ensemble_size):
+            # the model's default setting: its point_threshold
+            updated = replace(config, point_threshold=best, info={**config.info, "threshold_sweep": record})
+        else:  # another setting: its own entry, the default's threshold untouched
+            sweeps = {**config.info.get("threshold_sweeps", {}), key: record}
+            updated = replace(config, point_thresholds={**config.point_thresholds, key: best},
+                              info={**config.info, "threshold_sweeps": sweeps})
+        written = write_pipeline_config(processor.model_dir, updated)
     return ThresholdCalibration(float(sweep["threshold"]), sweep["per_threshold"], frames, list(val_trajs), every, written)
 
 

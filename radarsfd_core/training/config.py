@@ -29,6 +29,7 @@ _COMMON_DATA = dict(
     max_val_frames=200,
     max_train_pairs=None,  # cap (evenly spaced) for debugging
     mirror=False,  # add the left-right mirror of every training pair (azimuth axis flipped)
+    teacher_targets=None,  # folder from `radarsfd distill-targets`: training pairs learn the teacher's masks
     lidar_target="binary",  # binary: pixel > 0 -> 1.0; intensity: pixel / 255
 )
 

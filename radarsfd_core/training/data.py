@@ -22,7 +22,8 @@ from torch.utils.data import Dataset
 
 from radarsfd_core.errors import ConfigError, DatasetError
 
-__all__ = ["BevDataset", "LatentPairDataset", "PairSource", "lidar_to_target", "make_sources"]
+__all__ = ["BevDataset", "LatentPairDataset", "PairSource", "lidar_to_target", "make_sources", "with_mirrors",
+           "with_teacher_targets"]
 
 RADAR_SHAPE = (256, 64)
 LIDAR_SHAPE = (256, 512)
@@ -150,11 +151,28 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
         raise ConfigError(f"data.source: expected 'radarhd' or 'npz', got {source!r}")
     train = train.subset(_evenly(len(train), data_cfg.get("max_train_pairs")))
     val = val.subset(_evenly(len(val), data_cfg.get("max_val_frames")))
+    if data_cfg.get("teacher_targets"):
+        train = with_teacher_targets(train, Path(data_cfg["teacher_targets"]))
     if data_cfg.get("mirror"):
         train = with_mirrors(train)
     if len(train) == 0 or len(val) == 0:
         raise DatasetError(f"data: empty split (train {len(train)}, validation {len(val)} pairs)")
     return train, val
+
+
+def with_teacher_targets(source: PairSource, folder: Path) -> PairSource:
+    """``source`` with each pair's lidar replaced by the teacher's mask in ``folder``
+    (:mod:`radarsfd_core.training.distill_targets`); the names gain the teacher's digest, so a latent
+    cache of the real lidar is never reused for them."""
+    from radarsfd_core.training.distill_targets import TEACHER_MANIFEST, check_teacher_targets
+
+    if source.kind != "radarhd":
+        raise ConfigError("data.teacher_targets: supported for data.source 'radarhd' only")
+    check_teacher_targets(folder, source)
+    digest = hashlib.sha256((folder / TEACHER_MANIFEST).read_bytes()).hexdigest()[:12]
+    refs = [ref._replace(name=f"{ref.name}@teacher-{digest}", lidar=str(folder / f"{ref.name}.png"))
+            for ref in source.refs]
+    return PairSource(refs, source.kind)
 
 
 def with_mirrors(source: PairSource) -> PairSource:

@@ -54,7 +54,9 @@ __all__ = [
     "initial_latents",
     "load_pipeline_config",
     "load_scheduler",
+    "parse_setting_key",
     "resolve_sampling",
+    "setting_key",
     "write_pipeline_config",
 ]
 
@@ -81,6 +83,9 @@ class PipelineConfig:
     init_noise: Literal["gaussian", "zero"] = "gaussian"
     #: a BEV pixel > point_threshold (0..1) becomes a point; chosen on validation by the trainer
     point_threshold: float = 0.5
+    #: thresholds chosen on validation for other sampling settings, keyed ``"STEPSxK"`` (``"1x4"``):
+    #: a K-sample mean is not near-binary like one sample, so its best cut differs
+    point_thresholds: dict[str, float] = field(default_factory=dict)
     #: ``diffusion`` or ``regressor`` (how the U-Net was trained; regressor forces 1 step, zero x_T)
     mode: Literal["diffusion", "regressor"] = "diffusion"
     prediction_type: str = "v_prediction"
@@ -102,7 +107,17 @@ class PipelineConfig:
             )
         if not 0.0 <= float(self.point_threshold) < 1.0:
             raise ConfigError(f"point_threshold: expected in [0, 1), got {self.point_threshold}")
+        if not isinstance(self.point_thresholds, dict):
+            raise ConfigError(f"point_thresholds: expected a mapping 'STEPSxK' -> threshold, got {self.point_thresholds!r}")
+        for key, value in self.point_thresholds.items():
+            parse_setting_key(key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) < 1.0:
+                raise ConfigError(f"point_thresholds[{key!r}]: expected a number in [0, 1), got {value!r}")
         return self
+
+    def threshold_for(self, steps: int, samples: int) -> float:
+        """The threshold chosen for ``steps`` x ``samples``: its own entry, else :attr:`point_threshold`."""
+        return float(self.point_thresholds.get(setting_key(steps, samples), self.point_threshold))
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PipelineConfig":
@@ -112,6 +127,19 @@ class PipelineConfig:
         if unknown:
             raise ConfigError(f"pipeline config: unknown keys {sorted(unknown)}")
         return cls(**d).validate()
+
+
+def setting_key(steps: int, samples: int) -> str:
+    """The ``point_thresholds`` key of a sampling setting: ``"STEPSxK"``."""
+    return f"{int(steps)}x{int(samples)}"
+
+
+def parse_setting_key(key: str) -> tuple[int, int]:
+    """``"1x4"`` -> (1, 4); ConfigError naming the key otherwise."""
+    parts = str(key).split("x")
+    if len(parts) != 2 or not all(p.isdigit() and int(p) >= 1 for p in parts):
+        raise ConfigError(f"point_thresholds: key {key!r} is not 'STEPSxK' with STEPS, K >= 1 (e.g. '1x4')")
+    return int(parts[0]), int(parts[1])
 
 
 def load_pipeline_config(path: str | Path) -> PipelineConfig:

@@ -49,10 +49,21 @@ def test_calibrate_refuses_bad_input_before_work(model_dir, tmp_path, capsys):
     assert (model_dir / PIPELINE_CONFIG_NAME).read_text() == original
 
 
-def test_calibrate_writes_only_the_models_own_setting(radarhd_root, model_dir, capsys):
-    """A threshold found for K = 4 must not overwrite the one the model's default (K = 1) uses."""
-    original = (model_dir / PIPELINE_CONFIG_NAME).read_text()
+def test_calibrate_another_setting_writes_its_own_entry(radarhd_root, model_dir, capsys):
+    """A threshold found for K = 4 goes to point_thresholds["1x4"]; the default's (K = 1) stays, and
+    FrameProcessor picks each setting's threshold, following the setting when it changes."""
+    from radarsfd_core.frame_processing import FrameProcessor
+
     assert main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "400",
-                 "--thresholds", "0.3", "--samples", "4", "--write", "--no-progress"]) == 2
-    assert "write: the model's threshold serves its default setting" in capsys.readouterr().err
-    assert (model_dir / PIPELINE_CONFIG_NAME).read_text() == original
+                 "--thresholds", "0.3,0.45", "--samples", "4", "--write", "--no-progress"]) == 0
+    after = load_pipeline_config(model_dir)
+    assert after.point_threshold == 0.5 and set(after.point_thresholds) == {"1x4"}
+    assert after.point_thresholds["1x4"] in (0.3, 0.45) and "1x4" in after.info["threshold_sweeps"]
+    k4 = after.point_thresholds["1x4"]
+    proc = FrameProcessor(model_dir, backend="torch")
+    assert proc.settings.point_threshold == 0.5
+    assert proc.update(samples=4).point_threshold == k4            # follows the setting
+    assert proc.update(point_threshold=0.2).point_threshold == 0.2  # an explicit one sticks ...
+    assert proc.update(samples=1).point_threshold == 0.2
+    assert proc.update(point_threshold=None, samples=4).point_threshold == k4  # ... until None returns it
+    assert FrameProcessor(model_dir, backend="torch", samples=4).settings.point_threshold == k4

@@ -1,0 +1,26 @@
+"""PipelineConfig.point_thresholds: per-setting thresholds, checked on load."""
+
+from __future__ import annotations
+
+import pytest
+
+from radarsfd_core.errors import ConfigError
+from radarsfd_core.model.pipelines.radarsfd_pipeline import PipelineConfig
+
+
+def test_threshold_for_uses_the_settings_entry_else_the_default():
+    cfg = PipelineConfig(point_threshold=0.01, point_thresholds={"1x4": 0.2, "2x4": 0.3}).validate()
+    assert cfg.threshold_for(1, 4) == 0.2 and cfg.threshold_for(2, 4) == 0.3 and cfg.threshold_for(1, 1) == 0.01
+    assert PipelineConfig.from_dict({"point_threshold": 0.05}).point_thresholds == {}  # older files load
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"4": 0.2}, "is not 'STEPSxK'"),
+    ({"0x4": 0.2}, "is not 'STEPSxK'"),
+    ({"1x4": 1.0}, r"point_thresholds\['1x4'\]"),
+    ({"1x4": "0.2"}, r"point_thresholds\['1x4'\]"),
+    ([0.2], "expected a mapping"),
+])
+def test_bad_tables_are_refused_naming_the_entry(table, message):
+    with pytest.raises(ConfigError, match=message):
+        PipelineConfig.from_dict({"point_thresholds": table})
