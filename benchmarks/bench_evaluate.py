@@ -10,11 +10,11 @@ cfar and radarsfd (the shipped model), engine default threads:
   ``PYTHONPATH=DIR`` so its ``radarsfd_core`` is imported instead of this one; skipped without it.
 - ``serial``: this code, one frame per model call, scored in the main process
   (``--batch-size 1 --workers 0``).
-- ``default``: this code with its defaults (batched model calls, one scoring process per CPU).
+- ``default``: this code with its defaults (batched model calls, one scoring thread per CPU).
 
 Variants are interleaved per repeat, so a change in machine load hits them alike. Reported: wall
 seconds per frame (whole command, model loading included) and CPU seconds per frame (the command
-and its scoring processes; on a machine shared with other jobs the steadier of the two), the
+and any processes it starts; on a machine shared with other jobs the steadier of the two), the
 speed-up over ``before``, whether
 ``serial`` and ``default`` scored every frame identically, and the CD/MHD means of each. The machine
 (CPU, cores, load average) is recorded; on a shared machine the figures vary from run to run.
@@ -55,7 +55,7 @@ def _run(name: str, cmd: list[str], env: dict[str, str], cwd: Path, out: Path) -
     start = time.perf_counter()
     proc = subprocess.run(cmd + ["--out", str(out), "--no-progress"], env=env, cwd=cwd, capture_output=True, text=True)
     wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the command and its scoring processes
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the command and any processes it started
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"{name} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")

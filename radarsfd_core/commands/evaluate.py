@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=0, help="model intra-op threads (default 0: the engine's)")
     parser.add_argument("--batch-size", type=int, default=8, help="frames per model call (default 8)")
     parser.add_argument("--workers", type=int, default=None,
-                        help="scoring processes (default: one per CPU; 0: score in this process)")
+                        help="scoring threads (default: one per CPU; 0: score in the main thread)")
     parser.add_argument("--no-progress", action="store_true")
 
 

@@ -11,19 +11,18 @@ RadarHD published predictions for (every 5th index from 40 on), so our numbers a
 theirs are comparable frame for frame.
 
 Speed: frames go through the methods in batches (a :class:`BatchPredictor`, the model, makes one
-call per batch) and are scored in worker processes (one thread each) while the next batch is
-predicted. Scoring is deterministic, so the scores do not depend on ``batch_size`` or ``workers``
-(``workers=0`` scores in this process). Figures: ``docs/evaluation.md``.
+call per batch) and are scored in worker threads while the next batch is predicted. Scoring is
+deterministic, so the scores do not depend on ``batch_size`` or ``workers`` (``workers=0`` scores
+in the calling thread). Figures: ``docs/evaluation.md``.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-import multiprocessing
 import os
-import sys
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, NamedTuple, Sequence, Union
 
@@ -116,7 +115,7 @@ def radarhd_predictor(root: str | Path) -> Predictor:
 
 
 def default_workers() -> int:
-    """Scoring processes by default: one per CPU this process may use."""
+    """Scoring threads by default: one per CPU this process may use."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux
@@ -137,8 +136,8 @@ def evaluate_radarhd(
 ) -> EvaluationResult:
     """Score ``methods`` (plus RadarHD's stored predictions where present) frame by frame.
 
-    ``batch_size`` frames are predicted together; ``workers`` processes score them (None: one
-    per CPU, 0: in this process). Neither changes a score.
+    ``batch_size`` frames are predicted together; ``workers`` threads score them (None: one
+    per CPU, 0: in the calling thread). Neither changes a score.
     """
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ConfigError(f"batch_size: expected an integer >= 1, got {batch_size!r}")
@@ -195,57 +194,52 @@ def _predict_batch(name: str, method: Method, pairs: Sequence[RadarHDPair], rada
 
 
 def _score_frame(lidar_path: Path, preds: dict[str, np.ndarray]) -> dict[str, FrameScore]:
-    """Score one frame's predictions against its lidar image (runs in a worker process)."""
+    """Score one frame's predictions against its lidar image (runs in a scoring thread)."""
     return score_polar_predictions(preds, load_png(lidar_path, (N_RANGE, LIDAR_AZ_BINS)))
 
 
-def _init_worker() -> None:
-    """One thread per scoring process: the workers share the CPUs with each other and the model."""
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ[var] = "1"
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
-
-
 class _Scorer:
-    """Scores frames in order, in ``workers`` spawned processes (0: here), with a bounded queue."""
+    """Scores frames in order, in ``workers`` threads (0: in the calling thread), with a bounded queue.
+
+    Threads, not processes: the costly parts of scoring (PNG decoding, numpy on whole images, the
+    KD-tree builds and queries) release the GIL, as the model's engine does while it runs, so a
+    scoring thread overlaps the next batch's inference without a process's start-up (a spawned
+    process spent ~2.8 s importing numpy / scipy before its first frame) or pickling every frame's
+    images across.
+    """
 
     def __init__(self, workers: int):
-        self._pool = None
+        self._pool = ThreadPoolExecutor(workers, thread_name_prefix="radarsfd-score") if workers > 0 else None
         self._pending: deque = deque()
         self._limit = max(1, workers) * _IN_FLIGHT_PER_WORKER
-        if workers > 0:
-            # spawn, not fork: the parent runs ONNX Runtime / torch thread pools, which do not survive a fork
-            self._pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker)
 
     def __enter__(self) -> "_Scorer":
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self._pool is not None:
-            self._pool.terminate() if exc[0] is not None else self._pool.close()
-            self._pool.join()
+            self._pool.shutdown(wait=True, cancel_futures=exc[0] is not None)
 
     def submit(self, lidar_path: Path, preds: dict[str, np.ndarray]) -> None:
         if self._pool is None:
             self._pending.append(_score_frame(lidar_path, preds))
         else:
-            self._pending.append(self._pool.apply_async(_score_frame, (lidar_path, preds)))
+            self._pending.append(self._pool.submit(_score_frame, lidar_path, preds))
 
     def finished(self) -> Iterable[dict[str, FrameScore]]:
         """Scores of the oldest frames that are done; waits while too many are queued."""
         while self._pending:
             head = self._pending[0]
-            if self._pool is not None and len(self._pending) <= self._limit and not head.ready():
+            if self._pool is not None and len(self._pending) <= self._limit and not head.done():
                 return
             self._pending.popleft()
-            yield head if self._pool is None else head.get()
+            yield head if self._pool is None else head.result()
 
     def drain(self) -> Iterable[dict[str, FrameScore]]:
         """All remaining scores, in submission order."""
         while self._pending:
             head = self._pending.popleft()
-            yield head if self._pool is None else head.get()
+            yield head if self._pool is None else head.result()
 
 
 def write_evaluation_outputs(

@@ -1,4 +1,4 @@
-"""``evaluate_radarhd`` batched and scored in worker processes gives exactly the serial per-frame scores."""
+"""``evaluate_radarhd`` batched and scored in worker threads gives exactly the serial per-frame scores."""
 
 from __future__ import annotations
 
@@ -53,9 +53,11 @@ def test_batched_parallel_scores_equal_serial(radarhd_root):
 
 
 def test_worker_scores_come_back_in_submission_order(radarhd_root):
-    """All frames queued before any is done (the workers are still starting): the order must hold."""
+    """All frames queued before the first is collected, the first by far the slowest to score (every
+    pixel a point): the scores still come back in submission order, not in order of completion."""
     pairs, _ = radarhd_frames(radarhd_root, **FRAMES)
     preds = [{"radar_input": load_png(p.radar_path, (256, 64))} for p in pairs]
+    preds[0] = {"radar_input": np.full((256, 512), 255, np.uint8)}
     with _Scorer(2) as scorer:
         for pair, pred in zip(pairs, preds):
             scorer.submit(pair.lidar_path, pred)
