@@ -88,13 +88,23 @@ def overlay_env(install: Path, env: dict[str, str] | None = None) -> dict[str, s
     return env
 
 
+def ros2_daemon_running(env: dict[str, str]) -> bool:
+    """Whether a ``ros2`` daemon serves ``env``'s ROS_DOMAIN_ID (``ros2 daemon status``)."""
+    out = subprocess.run(["ros2", "daemon", "status"], env=env, capture_output=True, text=True, timeout=60)
+    return out.returncode == 0 and "is running" in out.stdout
+
+
 @pytest.fixture(scope="session")
-def ros2_env() -> dict[str, str]:
+def ros2_env():
     """An environment with the real ``ros2`` CLI / launch and the interfaces they need (built once, cached).
 
     Installs the wheels of ../shared/ros2 into this venv when they are missing and builds
     composition_interfaces + tf2_msgs with its ``build_interfaces.sh`` into build/ros2_interfaces/
     (keyed by the inputs; a file lock makes parallel sessions wait for one build).
+
+    CLI verbs without ``--no-daemon`` (``ros2 topic echo``) start a daemon for the test domain that
+    outlives the run; at teardown ``ros2 daemon stop`` (same environment, so the same domain) ends
+    it, unless a daemon already served that domain before the tests (the user's: left running).
     """
     if not (SHARED_ROS2 / "install.sh").is_file():
         pytest.skip(f"{SHARED_ROS2} (the real ROS 2 CLI and launch wheels) is absent")
@@ -116,7 +126,10 @@ def ros2_env() -> dict[str, str]:
     env = overlay_env(ws / "install")
     env["AMENT_PREFIX_PATH"] += os.pathsep + str(venv)  # message packages pip installed into the venv
     env["PATH"] = f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}"
-    return env
+    daemon_before = ros2_daemon_running(env)
+    yield env
+    if not daemon_before:
+        subprocess.run(["ros2", "daemon", "stop"], env=env, capture_output=True, text=True, timeout=60)
 
 
 # -- the package built with colcon, once per run (test/packaging's fixture, reused) -----------
