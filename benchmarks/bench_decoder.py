@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_decoder.py --out docs/bench_decoder.json [--vae models/radarsfd-cpu-s/vae]
         [--repeats 30] [--threads 1 2] [--candidates shuffle2 shuffle2_lite shuffle4]
+        [--model-dirs models/radarsfd-cpu-s models/radarsfd-cpu-s-fastdec]
 
 Each decoder is exported as the ``decode`` graph computes it (latent [1,4,32,64] -> BEV [1,1,256,512]
 clamped to [0, 1]; opset 17, the same ORT session options as the backend: no spinning, all graph
@@ -10,7 +11,8 @@ they share the same contention; medians after warm-up. A second, profiled sessio
 gives ORT's own per-node times (median over the calls), summed per resolution stage (the node's
 output height) and per operator type. Candidates other than the shipped decoder use the shipped
 weights where ``PixelShuffleDecoder.from_tiny_decoder`` can fold them, random weights otherwise
-(timing only).
+(timing only). ``--model-dirs`` adds the exported ``decode.onnx`` of model directories (verified
+first), timed in the same interleaved loop: old vs new as the onnxruntime backend runs them.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from radarsfd_core.errors import ConfigError  # noqa: E402
+from radarsfd_core.model.backends.graphs import GRAPH_FILES, verify_graphs  # noqa: E402
 from radarsfd_core.model.models.autoencoder import decode_bev, load_autoencoder  # noqa: E402
 from radarsfd_core.model.models.pixel_shuffle_decoder import (  # noqa: E402
     DECODER_PRESETS, PixelShuffleDecoder, build_decoder,
@@ -84,9 +87,9 @@ def _candidates(vae, names: list[str]) -> dict[str, torch.nn.Module]:
     return out
 
 
-def _profile(path: Path, threads: int, z: np.ndarray, calls: int, tmp: str) -> dict:
+def _profile(path: Path, threads: int, z: np.ndarray, calls: int, tmp: str, tag: str) -> dict:
     """Per-node median time from ORT's profiler, summed per output resolution and per op type."""
-    sess = _session(path, threads, os.path.join(tmp, f"prof_{path.stem}_{threads}"))
+    sess = _session(path, threads, os.path.join(tmp, f"prof_{tag}_{threads}"))
     for _ in range(WARMUP + calls):
         sess.run(None, {"latent": z})
     events = json.loads(Path(sess.end_profiling()).read_text())
@@ -120,6 +123,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--candidates", nargs="*", default=["shuffle2", "shuffle2_lite", "shuffle4"])
+    parser.add_argument("--model-dirs", nargs="*", default=[], help="model directories whose decode.onnx to time too")
     args = parser.parse_args()
     torch.set_num_threads(1)
     vae = load_autoencoder(args.vae)
@@ -135,6 +139,11 @@ def main() -> None:
             _export(_Decode(dec), paths[name])
             result["decoders"][name] = dict(params=int(sum(p.numel() for p in (dec.decoder if name == "shipped" else dec).parameters())),
                                             threads={})
+        for model_dir in args.model_dirs:
+            verify_graphs(model_dir)
+            name = f"{Path(model_dir).name}/decode.onnx"
+            paths[name] = Path(model_dir) / GRAPH_FILES["decode"]
+            result["decoders"][name] = dict(model_dir=str(model_dir), threads={})
         for threads in args.threads:
             sessions = {name: _session(p, threads) for name, p in paths.items()}
             times: dict[str, list[float]] = {name: [] for name in sessions}
@@ -144,12 +153,12 @@ def main() -> None:
                     sess.run(None, {"latent": z})
                     if i >= WARMUP:
                         times[name].append((time.perf_counter() - t0) * 1000.0)
-            for name in sessions:
+            for i, name in enumerate(sessions):
                 a = np.asarray(times[name])
-                prof = _profile(paths[name], threads, z, min(args.repeats, 15), tmp)
+                prof = _profile(paths[name], threads, z, min(args.repeats, 15), tmp, str(i))
                 result["decoders"][name]["threads"][str(threads)] = dict(
                     median_ms=float(np.median(a)), p95_ms=float(np.percentile(a, 95)), n=int(a.size), profile=prof)
-                print(f"{name:14s} {threads} thr: {np.median(a):6.2f} ms median  per stage "
+                print(f"{name:34s} {threads} thr: {np.median(a):6.2f} ms median  per stage "
                       + ", ".join(f"{k} {v:.2f}" for k, v in prof["by_output_resolution_ms"].items()))
     result["load_average_after"] = os.getloadavg()
     if args.out:

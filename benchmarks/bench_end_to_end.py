@@ -20,6 +20,10 @@ One run reports:
   taken within that loop);
 - the issue's bars: compiled >= 3x faster than torch eager fp32, >= 25x faster than RadarHD's
   network, <= 50 ms median end to end.
+
+``--compare-model DIR`` adds a second model's compiled default to the interleaved main loop (and its
+ONNX Runtime stages), so two model directories (e.g. one with a cheaper ``decoder/``) are compared
+under the same contention; ``--compiled-only`` skips torch eager, K = 4, 4 steps and RadarHD's network.
 """
 
 from __future__ import annotations
@@ -131,6 +135,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2, help="torch and ONNX Runtime intra-op threads")
     ap.add_argument("--radarhd-frames", type=int, default=10)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--compare-model", default=None, help="a second pipeline dir, its compiled default interleaved")
+    ap.add_argument("--compiled-only", action="store_true",
+                    help="only the compiled default(s): no torch eager, K = 4, 4 steps or RadarHD network")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -151,10 +158,14 @@ def main() -> None:
     cubes = [frames[i % len(frames)].cube for i in range(args.frames + WARMUP)]
 
     compiled = FrameProcessor(args.model, config, torch_threads=args.threads)  # the defaults: backend auto, dtype auto
-    procs = {"torch_eager_fp32": FrameProcessor(args.model, config, backend="torch", dtype="float32",
-                                                torch_threads=args.threads),
-             "compiled_default": compiled}
-    if compiled.precision == "bfloat16" or report["auto_precision"] == "bfloat16":
+    procs = {} if args.compiled_only else {
+        "torch_eager_fp32": FrameProcessor(args.model, config, backend="torch", dtype="float32",
+                                           torch_threads=args.threads)}
+    procs["compiled_default"] = compiled
+    if args.compare_model:
+        procs["compiled_compare"] = FrameProcessor(args.compare_model, config, torch_threads=args.threads)
+        report["compare_model"] = str(procs["compiled_compare"].model_dir)
+    if not args.compiled_only and (compiled.precision == "bfloat16" or report["auto_precision"] == "bfloat16"):
         procs["torch_eager_auto_precision"] = FrameProcessor(args.model, config, backend="torch", dtype="auto",
                                                              torch_threads=args.threads)
     report["model"] = str(compiled.model_dir)
@@ -162,6 +173,21 @@ def main() -> None:
                                  "fallback_reason": p.backend.fallback_reason} for name, p in procs.items()}
     report["default_1step_k1"] = bench_interleaved(procs, cubes)
     report["peak_rss_mb_after_default"] = _peak_rss_mb()
+    if args.compare_model and procs["compiled_compare"].backend.name == "onnxruntime":
+        report["onnxruntime_stages_compare"] = bench_ort_stages(procs["compiled_compare"], cubes, max(10, args.frames // 2))
+    if args.compiled_only:
+        if compiled.backend.name == "onnxruntime":
+            report["onnxruntime_stages"] = bench_ort_stages(compiled, cubes, max(10, args.frames // 2))
+        report["load_average_after"] = os.getloadavg()
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+        for name, s in report["default_1step_k1"].items():
+            print(_line(name + " (1 step, K=1)", s))
+        for key in ("onnxruntime_stages", "onnxruntime_stages_compare"):
+            for name, s in report.get(key, {}).items():
+                print(f"{key:28s} {name:16s} median {s['median_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms")
+        print(f"load average before {report['load_average_before']} after {report['load_average_after']} -> {args.out}")
+        return
     few = cubes[: WARMUP + max(10, args.frames // 4)]
     compiled.update(samples=4)
     report["compiled_1step_k4"] = bench_interleaved({"compiled": compiled}, few)["compiled"]

@@ -21,10 +21,11 @@ model:
   preset: shuffle2
   init: fold
 training:
-  batch_size: 8
+  batch_size: 4         # pairs a step: 8 latent crops (lidar + predicted), teacher and student on each
   lr: 1.0e-4
   warmup_steps: 50
-  max_steps: 1500
+  max_steps: 400
+  max_minutes: 30
   latent_crop: [16, 32]   # -> 128x256 pixels through teacher and student
   lidar_latent_weight: 1.0
   predicted_latent_weight: 1.0
@@ -32,5 +33,8 @@ training:
   autocast: none
   threads: 1
   log_every: 20
-  val_every_steps: 250
-  checkpoint_every_steps: 250
+  val_every_steps: 100
+  checkpoint_every_steps: 100
+validation:
+  thresholds: [0.001, 0.002, 0.005, 0.01, 0.02, 0.05]   # the shipped sweep chose 0.002, its lowest
+  batch_size: 8

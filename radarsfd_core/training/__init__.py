@@ -7,7 +7,9 @@
 - :mod:`.validation`: CD / MHD on held-out training trajectories with a threshold sweep;
 - :mod:`.loop`: the loop's parts (device, autocast, DDP ranks, signals, resumable data order, EMA, CSV log);
 - :mod:`.trainer`: the skeleton both trainers share (resume, loader, steps, checkpoints, best, final save);
-- :mod:`.train_denoiser`, :mod:`.train_autoencoder`: what differs: objective, validation, saved artefacts.
+- :mod:`.train_denoiser`, :mod:`.train_autoencoder`: what differs: objective, validation, saved artefacts;
+- :mod:`.train_decoder`, :mod:`.decoder_latents`: a cheaper decoder distilled against a model's frozen
+  latent (the latents it learns on computed once), and the model directory assembled from it.
 """
 
 __all__: list[str] = []
