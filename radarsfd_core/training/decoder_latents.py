@@ -12,8 +12,9 @@ Layout (float16 ``.npy``; resumable like the denoiser's latent cache)::
         lidar_z.npy  pred_z.npy  [N,4,32,64] float16
         meta.json    {n, n_done, names, teacher, ...}; ``n_done == n`` marks a complete cache
 
-The teacher fingerprint hashes the vae, U-Net and scheduler files of the teacher directory, so a
-retrained teacher or another pair list never reads a stale cache.
+The teacher fingerprint hashes the vae, U-Net and scheduler files of the teacher directory and the
+pipeline fields that shape the predicted latent (not its thresholds or provenance), so a retrained
+teacher or another pair list never reads a stale cache.
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ __all__ = ["DecoderLatents", "build_decoder_latents", "teacher_fingerprint"]
 
 LATENT_SHAPE = (4, 32, 64)
 _TEACHER_FILES = ("vae/config.json", "vae/diffusion_pytorch_model.safetensors", "unet/config.json",
-                  "unet/diffusion_pytorch_model.safetensors", "scheduler/scheduler_config.json",
-                  "pipeline_config.json")
+                  "unet/diffusion_pytorch_model.safetensors", "scheduler/scheduler_config.json")
+#: pipeline_config.json fields that change the predicted latent
+_LATENT_FIELDS = ("alignment", "conditioning", "init_noise", "mode", "prediction_type")
 _KINDS = ("lidar_z", "pred_z")
 
 
@@ -47,13 +49,17 @@ class DecoderLatents(dict):
 
 
 def teacher_fingerprint(teacher_dir: str | Path) -> str:
-    """sha256 (first 16 hex) of the teacher's vae, U-Net, scheduler and pipeline files."""
+    """sha256 (first 16 hex) of the teacher's vae, U-Net and scheduler files and latent-shaping pipeline fields."""
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config
+
     h = hashlib.sha256()
     for rel in _TEACHER_FILES:
         path = Path(teacher_dir) / rel
         if not path.is_file():
             raise DatasetError(f"decoder latents: teacher {teacher_dir} has no {rel}")
         h.update(rel.encode() + b"\0" + path.read_bytes())
+    config = load_pipeline_config(teacher_dir)
+    h.update(json.dumps({k: getattr(config, k) for k in _LATENT_FIELDS}, sort_keys=True).encode())
     return h.hexdigest()[:16]
 
 

@@ -69,7 +69,9 @@ def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir):
     cfg = json.loads((out / "pipeline_config.json").read_text())
     assert cfg["point_threshold"] == best["threshold"] and cfg["info"]["decoder"]["val"]["cd_mean"] == best["cd_mean"]
     radar = np.random.default_rng(0).integers(0, 256, (1, 256, 64), dtype=np.uint8)
-    ref = load_backend(out, "torch", precision="float32")(radar)
+    torch_backend = load_backend(out, "torch", precision="float32")
+    assert torch_backend.pipeline.decoder is not None  # the assembled directory decodes with the student
+    ref = torch_backend(radar)
     got = load_backend(out, "onnxruntime")(radar)
     assert np.abs(ref.bev - got.bev).max() < 1e-4
     with pytest.raises(ConfigError, match="exists"):
@@ -96,3 +98,25 @@ def test_assemble_without_a_trained_decoder_is_a_clear_error(tmp_path, make_npz_
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     with pytest.raises(CheckpointError, match="train first"):
         assemble_from_run(CONFIG, tmp_path / "out", overrides=_overrides(tmp_path, pairs, teacher_dir))
+
+
+def test_teacher_fingerprint_follows_the_latent_not_the_threshold(tmp_path, teacher_dir):
+    import shutil
+    from dataclasses import replace
+
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config, write_pipeline_config
+    from radarsfd_core.training.decoder_latents import teacher_fingerprint
+
+    model = Path(shutil.copytree(teacher_dir, tmp_path / "t"))
+    before = teacher_fingerprint(model)
+    config = load_pipeline_config(model)
+    write_pipeline_config(model, replace(config, point_threshold=0.123, info={"note": "recalibrated"}))
+    assert teacher_fingerprint(model) == before  # a new threshold does not change a latent
+    write_pipeline_config(model, replace(config, alignment="resize_bev"))
+    assert teacher_fingerprint(model) != before
+    write_pipeline_config(model, config)
+    weights = model / "unet" / "diffusion_pytorch_model.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-3] ^= 0x01
+    weights.write_bytes(bytes(data))
+    assert teacher_fingerprint(model) != before
