@@ -77,29 +77,40 @@ def bench_interleaved(procs: dict[str, FrameProcessor], cubes: list[np.ndarray])
     return {name: {s: _stats(v) for s, v in stages.items()} for name, stages in times.items()}
 
 
-def bench_ort_stages(proc: FrameProcessor, cubes: list[np.ndarray], repeats: int) -> dict[str, dict]:
-    """The compiled path split into its graphs: encode, one U-Net step, decode (K = 1)."""
+def _stage_calls(proc: FrameProcessor, cube: np.ndarray) -> dict:
     backend = proc.backend
-    radar = (proc.process_adc(cubes[0]).radar_bev.astype(np.float32) / 255.0)[None, None]  # [1,1,256,64]
+    radar = (proc.process_adc(cube).radar_bev.astype(np.float32) / 255.0)[None, None]  # [1,1,256,64]
     (radar_z,) = backend.session("encode").run(None, {"radar": radar})
     x = np.zeros((1, 4, 32, 64), np.float32)
-    calls = {
+    return {
         "encode": lambda: backend.session("encode").run(None, {"radar": radar}),
         "unet": lambda: backend.session("unet_step").run(None, {"radar_z": radar_z, "sample": x,
                                                                  "timestep": np.array([999], np.int64)}),
         "decode": lambda: backend.session("decode").run(None, {"latent": x}),
         "single_step_graph": lambda: backend.session("single_step").run(None, {"radar": radar, "noise": x[:, None]}),
     }
-    out = {}
-    for name, call in calls.items():
-        for _ in range(WARMUP):
-            call()
-        ts = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            call()
-            ts.append((time.perf_counter() - t0) * 1e3)
-        out[name] = _stats(ts)
+
+
+def bench_ort_stages(proc: FrameProcessor, cubes: list[np.ndarray], repeats: int) -> dict[str, dict]:
+    """The compiled path split into its graphs: encode, one U-Net step, decode (K = 1)."""
+    return bench_ort_stages_interleaved({"one": proc}, cubes, repeats)["one"]
+
+
+def bench_ort_stages_interleaved(procs: dict[str, FrameProcessor], cubes: list[np.ndarray],
+                                 repeats: int) -> dict[str, dict[str, dict]]:
+    """:func:`bench_ort_stages` of several processors, each stage's calls alternating between them."""
+    calls = {name: _stage_calls(proc, cubes[0]) for name, proc in procs.items()}
+    out: dict[str, dict[str, dict]] = {name: {} for name in procs}
+    for stage in next(iter(calls.values())):
+        ts: dict[str, list[float]] = {name: [] for name in procs}
+        for i in range(WARMUP + repeats):
+            for name in procs:
+                t0 = time.perf_counter()
+                calls[name][stage]()
+                if i >= WARMUP:
+                    ts[name].append((time.perf_counter() - t0) * 1e3)
+        for name in procs:
+            out[name][stage] = _stats(ts[name])
     return out
 
 
@@ -173,11 +184,16 @@ def main() -> None:
                                  "fallback_reason": p.backend.fallback_reason} for name, p in procs.items()}
     report["default_1step_k1"] = bench_interleaved(procs, cubes)
     report["peak_rss_mb_after_default"] = _peak_rss_mb()
-    if args.compare_model and procs["compiled_compare"].backend.name == "onnxruntime":
-        report["onnxruntime_stages_compare"] = bench_ort_stages(procs["compiled_compare"], cubes, max(10, args.frames // 2))
+    if args.compare_model and compiled.backend.name == procs["compiled_compare"].backend.name == "onnxruntime":
+        # both models' graphs stage by stage, calls alternating (same contention)
+        both = bench_ort_stages_interleaved({"default": compiled, "compare": procs["compiled_compare"]}, cubes,
+                                            max(10, args.frames // 2))
+        report["onnxruntime_stages_compare"] = both["compare"]
+        report["onnxruntime_stages_default_same_loop"] = both["default"]
     if args.compiled_only:
         if compiled.backend.name == "onnxruntime":
-            report["onnxruntime_stages"] = bench_ort_stages(compiled, cubes, max(10, args.frames // 2))
+            report["onnxruntime_stages"] = report.get("onnxruntime_stages_default_same_loop") or \
+                bench_ort_stages(compiled, cubes, max(10, args.frames // 2))
         report["load_average_after"] = os.getloadavg()
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2) + "\n")
