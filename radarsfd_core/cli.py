@@ -23,6 +23,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bag-replay": ("radarsfd_core.commands.bag_replay", "replay a recorded bag through the node's per-frame code, scored"),
     "calibrate-threshold": ("radarsfd_core.commands.calibrate_threshold",
                             "choose a model's point threshold on the validation split"),
+    "calibrate-confidence": ("radarsfd_core.commands.calibrate_confidence",
+                             "fit a model's point-confidence map (probability of lidar within 0.1 m) on validation"),
     "demo": ("radarsfd_core.commands.demo", "the shipped model on the shipped real RadarHD sample, then a simulated raw-ADC run"),
     "build-demo-sample": ("radarsfd_core.commands.build_demo_sample", "rebuild the shipped RadarHD sample from a RadarHD clone"),
     "train-autoencoder": ("radarsfd_core.commands.train_autoencoder", "train the BEV autoencoder"),

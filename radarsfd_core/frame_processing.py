@@ -355,7 +355,7 @@ class FrameProcessor:
                  preprocess_ms: float, inference_ms: float, t_post: float, before_post_ms: float) -> FrameResult:
         """Post-process one BEV into the :class:`FrameResult` (``t_post``: when post-processing began)."""
         post = postprocess(bev, spread, s.point_threshold, s.occupancy_resolution_m, s.occupancy_extent_m,
-                           s.field_of_view_deg)
+                           s.field_of_view_deg, self.pipeline.config.confidence_map_for(s.steps, s.samples))
         postprocess_ms = (time.perf_counter() - t_post) * 1e3
         timings = FrameTimings(
             preprocess_ms=preprocess_ms,

@@ -104,8 +104,13 @@ def postprocess(
     resolution_m: float,
     extent_m: float,
     field_of_view_deg: float,
+    confidence_map: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Postprocessed:
     """Threshold, points, confidence and occupancy of one float32 BEV ``(256, 512)`` and its spread.
+
+    ``confidence_map``: knots ``(x, y)`` of the model's validated map from the raw confidence to the
+    observed frequency of a lidar return within 0.1 m (``PipelineConfig.confidence_maps``); the
+    published intensity is then ``np.interp(raw, x, y)``. None publishes the raw confidence.
 
     Raises BevFormatError on a wrong shape or non-finite values (a broken model output), naming them.
     """
@@ -134,6 +139,8 @@ def postprocess(
     if not np.isfinite(point_spread).all():
         raise BevFormatError("spread: the model returned NaN or infinite values at point pixels")
     intensity = confidence_from_ensemble(flat_bev.take(flat), point_spread)
+    if confidence_map is not None:
+        intensity = np.interp(intensity, confidence_map[0], confidence_map[1]).astype(np.float32)
     occupancy = _occupancy(cell_max, threshold, lookup)
     return Postprocessed(polar, points, intensity, occupancy)
 

@@ -39,8 +39,8 @@ from radarsfd_core.radar.geometry import (
     polar_points_table,
 )
 
-__all__ = ["DEFAULT_BINS", "DEFAULT_RADIUS_M", "ReliabilityCounts", "cell_reliability_counts",
-           "plot_reliability", "point_reliability_counts"]
+__all__ = ["DEFAULT_BINS", "DEFAULT_RADIUS_M", "ReliabilityCounts", "cell_reliability_counts", "fit_confidence_map",
+           "plot_reliability", "point_confidence_hits", "point_reliability_counts"]
 
 #: bins of the curves
 DEFAULT_BINS = 10
@@ -124,30 +124,39 @@ def _check(name: str, arr: np.ndarray) -> np.ndarray:
     return a
 
 
-def point_reliability_counts(bev: np.ndarray, spread: np.ndarray, threshold: float, lidar_polar: np.ndarray,
-                             counts: ReliabilityCounts, radius_m: float = DEFAULT_RADIUS_M) -> int:
-    """Add one frame's points (BEV pixels above ``threshold``) to ``counts``; returns how many points.
-
-    Confidence is the published intensity; correct = a lidar pixel's node within ``radius_m``.
-    A frame without lidar points makes every point incorrect.
-    """
+def point_confidence_hits(bev: np.ndarray, spread: np.ndarray, threshold: float, lidar_polar: np.ndarray,
+                          radius_m: float = DEFAULT_RADIUS_M) -> tuple[np.ndarray, np.ndarray]:
+    """(raw confidence, correct) of one frame's points: BEV pixels above ``threshold``, confidence
+    :func:`confidence_from_ensemble`, correct = a lidar pixel's node within ``radius_m`` (none
+    correct in a frame without lidar points)."""
     bev = _check("bev", bev).astype(np.float32, copy=False)
     spread = _check("spread", spread).astype(np.float32, copy=False)
     lidar = _check("lidar_polar", lidar_polar)
     table = polar_points_table(N_RANGE, LIDAR_AZ_BINS)[:, :2]
     flat = np.flatnonzero(bev.reshape(-1) > threshold)
-    if flat.size == 0:
-        return 0
     conf = confidence_from_ensemble(bev.reshape(-1).take(flat), spread.reshape(-1).take(flat))
     lidar_flat = np.flatnonzero(lidar.reshape(-1) > 0)
-    if lidar_flat.size == 0:
-        hit = np.zeros(flat.size, dtype=bool)
-    else:
-        dist, _ = cKDTree(table.take(lidar_flat, axis=0)).query(table.take(flat, axis=0), k=1,
-                                                               distance_upper_bound=radius_m + 1e-9)
-        hit = dist <= radius_m
+    if flat.size == 0 or lidar_flat.size == 0:
+        return conf, np.zeros(flat.size, dtype=bool)
+    dist, _ = cKDTree(table.take(lidar_flat, axis=0)).query(table.take(flat, axis=0), k=1,
+                                                           distance_upper_bound=radius_m + 1e-9)
+    return conf, dist <= radius_m
+
+
+def point_reliability_counts(bev: np.ndarray, spread: np.ndarray, threshold: float, lidar_polar: np.ndarray,
+                             counts: ReliabilityCounts, radius_m: float = DEFAULT_RADIUS_M,
+                             confidence_map: tuple[np.ndarray, np.ndarray] | None = None) -> int:
+    """Add one frame's points (BEV pixels above ``threshold``) to ``counts``; returns how many points.
+
+    Confidence is the published intensity (the raw one, or mapped by ``confidence_map`` as
+    :func:`radarsfd_core.postprocess.postprocess` maps it); correct = a lidar pixel's node within
+    ``radius_m``. A frame without lidar points makes every point incorrect.
+    """
+    conf, hit = point_confidence_hits(bev, spread, threshold, lidar_polar, radius_m)
+    if confidence_map is not None:
+        conf = np.interp(conf, confidence_map[0], confidence_map[1])
     counts.add(conf, hit)
-    return int(flat.size)
+    return int(conf.size)
 
 
 def cell_reliability_counts(bev: np.ndarray, threshold: float, lidar_polar: np.ndarray, counts: ReliabilityCounts,
@@ -196,3 +205,28 @@ def plot_reliability(curves: Mapping[str, Mapping[str, Any]], path: str | Path, 
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def fit_confidence_map(counts: ReliabilityCounts) -> tuple[list[float], list[float]]:
+    """A non-decreasing piecewise-linear map raw confidence -> observed frequency, fitted on ``counts``.
+
+    Knots: each non-empty bin's mean confidence and its frequency, pooled where a bin's frequency
+    falls below its left neighbour's (pool-adjacent-violators on the bins, weighted by count), so the
+    map keeps the confidence's order; flat beyond the first and last knot. Apply with
+    ``np.interp(raw, x, y)``.
+    """
+    blocks: list[list[float]] = []  # [count, confidence_sum, correct] per pooled block
+    for b in range(counts.bins):
+        if counts.count[b] == 0:
+            continue
+        blocks.append([float(counts.count[b]), float(counts.confidence_sum[b]), float(counts.correct[b])])
+        while len(blocks) > 1 and blocks[-1][2] / blocks[-1][0] < blocks[-2][2] / blocks[-2][0]:
+            n, c, k = blocks.pop()
+            blocks[-1] = [blocks[-1][0] + n, blocks[-1][1] + c, blocks[-1][2] + k]
+    if not blocks:
+        raise ValueError("fit_confidence_map: no values to fit")
+    x = [c / n for n, c, _ in blocks]
+    y = [k / n for n, _, k in blocks]
+    if len(x) == 1:  # one pooled block: a constant map
+        return [0.0, 1.0], [y[0], y[0]]
+    return x, y

@@ -48,6 +48,7 @@ class ValidationOutputs(NamedTuple):
     lidars: list[np.ndarray]  # uint8 (256, 512) lidar polar images
     inference_ms: list[float]  # model time of each frame
     val_trajs: list[int]
+    frame_trajs: list[int]  # the trajectory of each frame
 
 
 def validation_outputs(processor: "FrameProcessor", radarhd_root: str | Path | None = None, every: int = 10,
@@ -66,13 +67,14 @@ def validation_outputs(processor: "FrameProcessor", radarhd_root: str | Path | N
     root = Path(radarhd_root) if radarhd_root is not None else default_radarhd_root()
     _, val_trajs = train_val_trajectories(root)
     pairs = list_pairs(root, "train", trajs=val_trajs, every=every)
-    out = ValidationOutputs([], [], [], [], list(val_trajs))
+    out = ValidationOutputs([], [], [], [], list(val_trajs), [])
     for pair in tqdm(pairs, desc="validation frames", unit="frame", disable=not progress):
         result = processor.densify_bev(load_png(pair.radar_path))
         out.bevs.append(result.bev)
         out.spreads.append(result.spread)
         out.inference_ms.append(result.timings.inference_ms)
         out.lidars.append(load_png(pair.lidar_path))
+        out.frame_trajs.append(int(pair.traj))
     return out
 
 

@@ -86,6 +86,10 @@ class PipelineConfig:
     #: thresholds chosen on validation for other sampling settings, keyed ``"STEPSxK"`` (``"1x4"``):
     #: a K-sample mean is not near-binary like one sample, so its best cut differs
     point_thresholds: dict[str, float] = field(default_factory=dict)
+    #: per sampling setting (``"STEPSxK"``), the validated map raw point confidence -> observed
+    #: frequency of a lidar return within ``radius_m``: ``{"x": [...], "y": [...], "radius_m": 0.1}``
+    #: (``radarsfd calibrate-confidence``); a setting without one publishes the raw confidence
+    confidence_maps: dict[str, dict[str, Any]] = field(default_factory=dict)
     #: ``diffusion`` or ``regressor`` (how the U-Net was trained; regressor forces 1 step, zero x_T)
     mode: Literal["diffusion", "regressor"] = "diffusion"
     prediction_type: str = "v_prediction"
@@ -113,7 +117,19 @@ class PipelineConfig:
             parse_setting_key(key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) < 1.0:
                 raise ConfigError(f"point_thresholds[{key!r}]: expected a number in [0, 1), got {value!r}")
+        if not isinstance(self.confidence_maps, dict):
+            raise ConfigError(f"confidence_maps: expected a mapping 'STEPSxK' -> map, got {self.confidence_maps!r}")
+        for key, cmap in self.confidence_maps.items():
+            parse_setting_key(key)
+            _check_confidence_map(key, cmap)
         return self
+
+    def confidence_map_for(self, steps: int, samples: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The knots ``(x, y)`` of ``steps`` x ``samples``' confidence map, or None without one."""
+        cmap = self.confidence_maps.get(setting_key(steps, samples))
+        if cmap is None:
+            return None
+        return np.asarray(cmap["x"], dtype=np.float64), np.asarray(cmap["y"], dtype=np.float64)
 
     def threshold_for(self, steps: int, samples: int) -> float:
         """The threshold chosen for ``steps`` x ``samples``: its own entry, else :attr:`point_threshold`."""
@@ -127,6 +143,24 @@ class PipelineConfig:
         if unknown:
             raise ConfigError(f"pipeline config: unknown keys {sorted(unknown)}")
         return cls(**d).validate()
+
+
+def _check_confidence_map(key: str, cmap: Any) -> None:
+    """A confidence map: knots x strictly increasing and y non-decreasing, both in [0, 1], same length."""
+    where = f"confidence_maps[{key!r}]"
+    if not isinstance(cmap, dict) or "x" not in cmap or "y" not in cmap:
+        raise ConfigError(f"{where}: expected {{'x': [...], 'y': [...]}}, got {cmap!r}")
+    try:
+        x = np.asarray(cmap["x"], dtype=np.float64)
+        y = np.asarray(cmap["y"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: x and y must be lists of numbers") from None
+    if x.ndim != 1 or x.shape != y.shape or len(x) < 2:
+        raise ConfigError(f"{where}: x and y must be lists of the same length >= 2, got {x.shape} / {y.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()) or x.min() < 0 or x.max() > 1 or y.min() < 0 or y.max() > 1:
+        raise ConfigError(f"{where}: knots must lie in [0, 1]")
+    if np.any(np.diff(x) <= 0) or np.any(np.diff(y) < 0):
+        raise ConfigError(f"{where}: x must increase strictly and y must not decrease (the map keeps the order)")
 
 
 def setting_key(steps: int, samples: int) -> str:
