@@ -5,7 +5,7 @@
 Uses the config's ``data`` section (validation trajectories, ``val_every``, ``max_val_frames``) and
 :func:`radarsfd_core.training.validation.validate` (1 step, K = 1, float32), so a shipped model and a
 run's checkpoints are compared on exactly the frames the run validates on. Validation split only.
-``--out FILE`` writes the scores as JSON (``methods``: model directory name -> its figures at its
+``--out FILE`` writes the scores as JSON (``methods``: model directory name, ``-`` as ``_`` -> its figures at its
 sweep's threshold; ``per_threshold`` for each), the form the model cards cite.
 """
 
@@ -44,7 +44,8 @@ def main() -> None:
         res = validate(lambda r: np.atleast_3d(pipe(r, steps=1, samples=1, seed=0).bev).reshape(-1, 256, 512),
                        val, thresholds, 8)
         print(model_dir, json.dumps({k: v for k, v in res.items() if k != "per_threshold"}))
-        name = Path(model_dir).name if Path(model_dir).name not in report["methods"] else str(model_dir)
+        name = Path(model_dir).name.replace("-", "_")  # a method key as the model cards cite it (`radarsfd_cpu_s`)
+        name = name if name not in report["methods"] else str(model_dir)
         report["methods"][name] = dict({k: v for k, v in res.items() if k != "per_threshold"}, model_dir=str(model_dir))
         report["per_threshold"][name] = {str(t): v for t, v in res["per_threshold"].items()}
     if args.out:

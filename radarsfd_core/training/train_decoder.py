@@ -239,6 +239,11 @@ def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: f
                               scores["threshold"] if threshold is None else threshold, info)
 
 
+def _reference(path: Path) -> str:
+    """A directory as provenance: as given when relative (``runs/x/best``), else its name (no machine paths)."""
+    return path.as_posix() if not path.is_absolute() else path.name
+
+
 def assemble_model_dir(teacher_dir: str | Path, decoder_dir: str | Path, out_dir: str | Path,
                        point_threshold: float | None = None, info: dict[str, Any] | None = None,
                        export: bool = True) -> Path:
@@ -262,8 +267,8 @@ def assemble_model_dir(teacher_dir: str | Path, decoder_dir: str | Path, out_dir
             if (teacher_dir / comp).is_dir():
                 shutil.copytree(teacher_dir / comp, out_dir / comp)
         decoder.save_pretrained(str(out_dir / "decoder"), safe_serialization=True)
-        new_info = dict(config.info, decoder=dict(info or {}, source=config_reference(decoder_dir),
-                                                  teacher=config_reference(teacher_dir)))
+        new_info = dict(config.info, decoder=dict(info or {}, source=_reference(decoder_dir),
+                                                  teacher=_reference(teacher_dir)))
         config = replace(config, info=new_info,
                          point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
         write_pipeline_config(out_dir, config)
