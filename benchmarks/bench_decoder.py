@@ -39,8 +39,8 @@ from radarsfd_core.model.models.pixel_shuffle_decoder import (  # noqa: E402
 )
 from radarsfd_core.model.precision import cpu_model_name  # noqa: E402
 
-#: a timing-only candidate: the pixel shuffle one level earlier (after 64x128, factor 4)
-EXTRA_PRESETS = {"shuffle4": dict(block_out_channels=(16, 16), num_blocks=(2, 2), shuffle_factor=4)}
+#: timing-only candidates beyond DECODER_PRESETS (none at present)
+EXTRA_PRESETS: dict[str, dict] = {}
 WARMUP = 5
 
 

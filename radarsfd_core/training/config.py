@@ -102,7 +102,8 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
     data=dict(_COMMON_DATA),
     teacher=dict(path="models/radarsfd-cpu-s"),  # pipeline dir: its vae decoder is distilled, vae + U-Net stay frozen
     decoder_latents=dict(dir="cache/decoder_latents", batch_size=8),
-    model=dict(preset="shuffle2", init="fold", overrides={}),  # init: fold (from the teacher's decoder) | random
+    # init: fold (the teacher's decoder, its full-resolution stage folded) | levels (its levels, head random) | random
+    model=dict(preset="shuffle2", init="fold", overrides={}),
     training=dict(_COMMON_TRAINING, lr=2e-4, ema_decay=0.0, autocast="none", latent_crop=[16, 32],
                   lidar_latent_weight=1.0, predicted_latent_weight=1.0, lidar_target_weight=0.0),
     validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8),

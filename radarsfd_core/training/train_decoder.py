@@ -132,10 +132,12 @@ class DecoderTrainer(Trainer):
         kwargs = dict(DECODER_PRESETS[mcfg["preset"]], **mcfg["overrides"])
         if mcfg["init"] == "fold":
             student = PixelShuffleDecoder.from_tiny_decoder(self.teacher.vae, **kwargs)
+        elif mcfg["init"] == "levels":
+            student = PixelShuffleDecoder.from_tiny_levels(self.teacher.vae, **kwargs)
         elif mcfg["init"] == "random":
             student = build_decoder(mcfg["preset"], **mcfg["overrides"])
         else:
-            raise ConfigError(f"model.init: expected 'fold' or 'random', got {mcfg['init']!r}")
+            raise ConfigError(f"model.init: expected 'fold', 'levels' or 'random', got {mcfg['init']!r}")
         check_decoder_fits(student, self.teacher.vae)
         student.to(self.device, memory_format=self.memory_format).train()
         return {"decoder": student}, student

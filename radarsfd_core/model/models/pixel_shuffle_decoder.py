@@ -38,6 +38,8 @@ DECODER_PRESETS: dict[str, dict] = {
     "shuffle2": dict(block_out_channels=(16, 16, 16), num_blocks=(2, 2, 2), shuffle_factor=2),
     # the same with one block instead of two at 128x256 (the next most expensive stage)
     "shuffle2_lite": dict(block_out_channels=(16, 16, 16), num_blocks=(2, 2, 1), shuffle_factor=2),
+    # two levels, then conv 16 -> 16 at 64x128 and PixelShuffle(4): no 128x256 level at all (init: levels)
+    "shuffle4": dict(block_out_channels=(16, 16), num_blocks=(2, 2), shuffle_factor=4),
     # seconds-fast tests (matches the "tiny" autoencoder preset's decoder levels)
     "tiny": dict(block_out_channels=(8, 8, 8), num_blocks=(1, 1, 1), shuffle_factor=2),
 }
@@ -123,25 +125,45 @@ class PixelShuffleDecoder(ModelMixin, ConfigMixin):
                 f"decoder: cannot fold {type(vae).__name__} (num_decoder_blocks {old_blocks}, upsample "
                 f"{vcfg.upsample_fn} x{vcfg.upsampling_scaling_factor}) into shuffle_factor {ncfg.shuffle_factor} "
                 f"with {len(ncfg.num_blocks)} levels")
-        if any(b > a for a, b in zip(old_blocks, ncfg.num_blocks)):
-            raise ConfigError(f"decoder: num_blocks {tuple(ncfg.num_blocks)} exceeds the vae's {old_blocks}")
         old = list(vae.decoder.layers)
-        _copy(new.layers[0], old[0])
-        pos_old, pos_new = 2, 2
-        for level, n_old in enumerate(old_blocks[:-1]):
-            n_new = int(ncfg.num_blocks[level])
-            for j in range(n_new):
-                _copy(new.layers[pos_new + j], old[pos_old + j])
-            pos_old, pos_new = pos_old + n_old, pos_new + n_new
-            if level < len(old_blocks) - 2:  # upsample + conv between levels
-                _copy(new.layers[pos_new + 1], old[pos_old + 1])
-                pos_old, pos_new = pos_old + 2, pos_new + 2
+        pos_old, pos_new = _copy_levels(new, vae)
         # old[pos_old] = final upsample, old[pos_old + 1] = conv c->c, old[pos_old + 2] = conv_out c->out
         weight, bias = fold_full_resolution_stage(old[pos_old + 1].weight, old[pos_old + 2].weight, old[pos_old + 2].bias)
         with torch.no_grad():
             new.layers[pos_new].weight.copy_(weight)
             new.layers[pos_new].bias.copy_(bias)
         return new
+
+    @classmethod
+    def from_tiny_levels(cls, vae: nn.Module, **config) -> "PixelShuffleDecoder":
+        """A decoder whose levels start as the first levels of an ``AutoencoderTiny``'s decoder and
+        whose head starts random: for heads that cannot be folded (``shuffle_factor`` 4 after fewer levels)."""
+        new = cls(**config)
+        if len(new.config.num_blocks) > len(vae.config.num_decoder_blocks) - 1:
+            raise ConfigError(f"decoder: {len(new.config.num_blocks)} levels, the vae's decoder has "
+                              f"{len(vae.config.num_decoder_blocks) - 1} before its full-resolution stage")
+        _copy_levels(new, vae)
+        return new
+
+
+def _copy_levels(new: PixelShuffleDecoder, vae: nn.Module) -> tuple[int, int]:
+    """Copy conv_in, each level's first blocks and the convs between levels from the vae's decoder;
+    returns the layer positions after the last copied level (old, new)."""
+    old_blocks = tuple(vae.config.num_decoder_blocks)
+    new_blocks = tuple(int(b) for b in new.config.num_blocks)
+    if any(b > a for a, b in zip(old_blocks, new_blocks)):
+        raise ConfigError(f"decoder: num_blocks {new_blocks} exceeds the vae's {old_blocks}")
+    old = list(vae.decoder.layers)
+    _copy(new.layers[0], old[0])
+    pos_old, pos_new = 2, 2
+    for level, n_new in enumerate(new_blocks):
+        for j in range(n_new):
+            _copy(new.layers[pos_new + j], old[pos_old + j])
+        pos_old, pos_new = pos_old + old_blocks[level], pos_new + n_new
+        if level < len(new_blocks) - 1:  # upsample + conv between levels
+            _copy(new.layers[pos_new + 1], old[pos_old + 1])
+            pos_old, pos_new = pos_old + 2, pos_new + 2
+    return pos_old, pos_new
 
 
 def _copy(dst: nn.Module, src: nn.Module) -> None:

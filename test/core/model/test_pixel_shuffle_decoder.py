@@ -157,3 +157,17 @@ def test_manifest_names_the_decoder(exported_with_decoder):
     plain, dec = (json.loads((d / MANIFEST_NAME).read_text()) for d in (SHIPPED, dec_dir))
     assert plain.get("decoder", "vae") == "vae" and not any(k.startswith("decoder/") for k in plain["sources"])
     assert dec["decoder"] == "decoder" and len(dec["sources"]["decoder/diffusion_pytorch_model.safetensors"]) == 64
+
+
+def test_levels_init_copies_the_levels_it_keeps():
+    """``init: levels`` (a head that cannot be folded): conv_in, blocks and the convs between levels
+    start as the vae decoder's, the head is new."""
+    torch.manual_seed(4)
+    vae = build_autoencoder("tiny").eval()
+    dec = PixelShuffleDecoder.from_tiny_levels(vae, block_out_channels=(8, 8), num_blocks=(1, 1), shuffle_factor=4)
+    old, new = list(vae.decoder.layers), list(dec.layers)
+    for i_new, i_old in ((0, 0), (2, 2), (4, 4), (5, 5)):  # conv_in, level-0 block, conv after upsample, level-1 block
+        assert all(torch.equal(a, b) for a, b in zip(new[i_new].state_dict().values(), old[i_old].state_dict().values()))
+    assert dec.decode(torch.randn(1, 4, 32, 64)).sample.shape == (1, 1, 256, 512)
+    with pytest.raises(ConfigError, match="levels"):
+        PixelShuffleDecoder.from_tiny_levels(vae, block_out_channels=(8,) * 4, num_blocks=(1,) * 4, shuffle_factor=1)
