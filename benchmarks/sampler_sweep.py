@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import re
 import time
 from pathlib import Path
 
@@ -67,6 +68,17 @@ def sweep_one(model: str, steps: int, k: int, thresholds: list[float], every: in
     )
 
 
+def method_key(row: dict) -> str:
+    """``radarsfd_cpu_s_1x4``: a row's key under ``methods`` (word characters only, as docs cite them)."""
+    return re.sub(r"\W", "_", f"{row['model']}_{row['steps']}x{row['samples']}")
+
+
+def methods_view(rows: list[dict]) -> dict[str, dict]:
+    """The rows' best-threshold figures keyed by :func:`method_key`, the layout the docs cite."""
+    return {method_key(r): {k: r[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold")}
+            for r in rows}
+
+
 def markdown(rows: list[dict]) -> str:
     lines = ["| model | steps | K | threshold | CD mean | CD median | MHD mean | MHD median | point ECE | cell ECE | model ms (median) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -103,7 +115,7 @@ def main() -> None:
                   flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     doc = dict(machine=dict(cpu=platform.processor() or platform.machine(), python=platform.python_version()),
-               split="validation (held-out training trajectories)", rows=rows)
+               split="validation (held-out training trajectories)", rows=rows, methods=methods_view(rows))
     args.out.write_text(json.dumps(doc, indent=1))
     table = markdown(rows)
     args.out.with_suffix(".md").write_text(table + "\n")
