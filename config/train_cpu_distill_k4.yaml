@@ -1,5 +1,5 @@
 # Distil the shipped model's K = 4 ensemble into its single step: the student (initialised from
-# radarsfd-cpu-s) learns, on every 8th training frame, the mask the K = 4 ensemble publishes at its
+# radarsfd-cpu-s) learns, on every 16th training frame, the mask the K = 4 ensemble publishes at its
 # validated threshold; validation stays on the real lidar of the validation trajectories.
 #   radarsfd calibrate-threshold --model models/radarsfd-cpu-s --samples 4 --write     # K = 4's threshold
 #   radarsfd distill-targets --teacher models/radarsfd-cpu-s --samples 4 \
@@ -8,7 +8,7 @@
 base: train_cpu_default.yaml
 run_dir: runs/cpu_distill_k4
 data:
-  every: 8
+  every: 16
   teacher_targets: cache/teacher_k4
 autoencoder:
   path: models/radarsfd-cpu-s/vae      # the teacher's frozen AE: the student decodes through the same latent

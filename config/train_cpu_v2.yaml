@@ -16,7 +16,7 @@ model:
     init: pretrained
     pretrained_path: models/radarsfd-cpu-s/unet
 training:
-  lr: 1.5e-4
+  lr: 5.0e-5            # 1.5e-4 for steps 1-693 (validation got worse than the start); lowered on resume at 693
   warmup_steps: 100
   noisy_timesteps: [999, 749, 499, 249]
   autocast: none          # fp32: correct everywhere, and faster than emulated bf16 on CPUs without AMX
