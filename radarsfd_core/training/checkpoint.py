@@ -28,6 +28,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from radarsfd_core.errors import CheckpointError
+from radarsfd_core.hashing import file_sha256
 
 __all__ = [
     "flatten_optimizer", "latest_checkpoint", "load_checkpoint", "save_checkpoint", "tensors_sha256",
@@ -84,14 +85,6 @@ def module_tensors(modules: dict[str, torch.nn.Module]) -> dict[str, torch.Tenso
             for name, module in modules.items() for key, value in module.state_dict().items()}
 
 
-def _file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _state_sha256(state: dict[str, Any]) -> str:
     """Hash of state.json's content without its own ``state_sha256`` (key order and spacing ignored)."""
     body = {k: v for k, v in state.items() if k != "state_sha256"}
@@ -127,7 +120,7 @@ def save_checkpoint(
     full = dict(state, step=step, optimizer=optimizer_rest,
                 numpy_rng=[np_state[0], np_state[1].tolist(), *np_state[2:]])
     full = json.loads(json.dumps(full, default=str))  # what state.json will hold, so the hash matches on load
-    full["sha256"] = {f: _file_sha256(tmp / f) for f in TENSOR_FILES if (tmp / f).is_file()}
+    full["sha256"] = {f: file_sha256(tmp / f) for f in TENSOR_FILES if (tmp / f).is_file()}
     full["state_sha256"] = _state_sha256(full)
     (tmp / "state.json").write_text(json.dumps(full, indent=1))
     final = root / name
@@ -176,7 +169,7 @@ def verify_checkpoint(path: str | Path) -> dict[str, Any]:
         file = path / name
         if not file.is_file():
             raise CheckpointError(f"checkpoint {path}: {name} is missing")
-        if _file_sha256(file) != expected:
+        if file_sha256(file) != expected:
             raise CheckpointError(f"checkpoint {path}: {name} is corrupt (sha256 differs from state.json)")
     return state
 

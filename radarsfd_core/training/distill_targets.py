@@ -17,7 +17,6 @@ from another teacher or other pairs is refused at training time, and an interrup
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -25,18 +24,11 @@ from typing import Any
 import numpy as np
 
 from radarsfd_core.errors import DatasetError
+from radarsfd_core.hashing import file_sha256
 
 __all__ = ["TEACHER_MANIFEST", "check_teacher_targets", "teacher_fingerprint", "write_teacher_targets"]
 
 TEACHER_MANIFEST = "teacher.json"
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def teacher_fingerprint(model_dir: str | Path) -> dict[str, str]:
@@ -44,7 +36,7 @@ def teacher_fingerprint(model_dir: str | Path) -> dict[str, str]:
     root = Path(model_dir)
     files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".safetensors", ".json")
                    and p.name not in ("onnx_manifest.json",) and not p.name.startswith(("test_", "demo_")))
-    return {str(p.relative_to(root)): _sha256(p) for p in files}
+    return {str(p.relative_to(root)): file_sha256(p) for p in files}
 
 
 def write_teacher_targets(teacher_dir: str | Path, train_source: Any, out_dir: str | Path, steps: int = 1,

@@ -27,7 +27,6 @@ graph is opened: a missing, corrupt or stale graph is a :class:`CheckpointError`
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import struct
@@ -38,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.hashing import file_sha256
 
 __all__ = [
     "GRAPH_FILES",
@@ -69,14 +69,6 @@ _PIPELINE_FIELDS = ("conditioning", "alignment", "prediction_type")
 OPSET = 17
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def graph_sources(model_dir: str | Path) -> dict[str, str]:
     """sha256 of each file the graphs were built from, relative path -> hex (CheckpointError if one is missing)."""
     model_dir = Path(model_dir)
@@ -86,7 +78,7 @@ def graph_sources(model_dir: str | Path) -> dict[str, str]:
         path = model_dir / rel
         if not path.is_file():
             raise CheckpointError(f"onnx graphs: {model_dir} has no {rel}")
-        out[rel] = _sha256(path)
+        out[rel] = file_sha256(path)
     return out
 
 
@@ -134,7 +126,7 @@ def verify_graphs(model_dir: str | Path, pipeline_config: Any | None = None) -> 
         path = model_dir / file
         if entry is None or not path.is_file():
             raise CheckpointError(f"onnx graphs: {name} graph {path} is missing (re-run `radarsfd export {model_dir}`)")
-        if _sha256(path) != entry.get("sha256"):
+        if file_sha256(path) != entry.get("sha256"):
             raise CheckpointError(
                 f"onnx graphs: {path} is corrupt (sha256 differs from {MANIFEST_NAME}; re-run `radarsfd export {model_dir}`)"
             )
@@ -330,7 +322,7 @@ def export_graphs(model_dir: str | Path, tolerance: float = 1e-4) -> Path:
                 diff = _check_against_torch(probe, module, _batched_example(name), ins)
                 if not diff < tolerance:
                     raise CheckpointError(f"onnx export: {name} graph differs from torch by {diff:.3g} (> {tolerance:g})")
-                entries[name] = {"file": final.name, "sha256": _sha256(probe), "inputs": ins, "outputs": outs,
+                entries[name] = {"file": final.name, "sha256": file_sha256(probe), "inputs": ins, "outputs": outs,
                                  "max_abs_diff_vs_torch": diff}
         for probe, final in staged:
             os.replace(probe, final)
