@@ -123,7 +123,8 @@ PARAMETERS: dict[str, _Param] = {
                    setting="seed"),
     "torch_threads": _Param(0, "intra-op threads of the inference thread; 0 = torch's default", 0, MAX_TORCH_THREADS,
                             setting="torch_threads"),
-    "point_threshold": _Param(-1.0, "BEV value (0..1) a pixel must exceed to become a point; < 0 = the model's",
+    "point_threshold": _Param(-1.0, "BEV value (0..1) a pixel must exceed to become a point; < 0 = the model's "
+                              "for the steps x samples in use",
                               -1.0, 1.0, setting="point_threshold", constraints="< 1"),
     "light_threshold": _Param(0.05, "preprocessing: keep radar cells >= this fraction of the frame maximum (RadarHD 0.05)",
                               0.0, 1.0, setting="light_threshold"),
