@@ -278,13 +278,19 @@ def test_overload_keeps_latest_frame_bounded_latency_and_memory(node, probe, sim
     assert max(latencies) < 2.5 * inference_s + 1.0, (latencies, inference_s)
     assert rss_after - rss_before < 100.0, f"memory grew {rss_before:.0f} -> {rss_after:.0f} MiB"
 
-    # recovery: back to fast settings, every frame comes out promptly
+    # recovery: back to fast settings; no backlog of slow-setting frames: while the three fresh frames
+    # go through, nothing else is processed (exact), and each comes out well within a slow frame's time
     assert all(r.successful for r in set_params(probe, steps=0, samples=SAMPLES))
+    waits = []
     for _ in range(3):
         msg = image_from_cube(cube, fresh_header())
         t0 = time.monotonic()
         send(probe, probe.adc, msg, node, timeout=10)
-        assert time.monotonic() - t0 < inference_s + 1.0  # no backlog of slow-setting frames (shared CPU: no tighter)
+        waits.append(time.monotonic() - t0)
+    recovered = latest_diagnostics(probe, time.monotonic() + 0.3)
+    assert int(recovered["frames_processed"]) - int(after["frames_processed"]) == 3, (recovered, after)
+    assert float(recovered["last_total_ms"]) / 1e3 < inference_s, (recovered["last_total_ms"], inference_s)
+    assert min(waits) < inference_s + 1.0, waits  # a time bound only on the best of three: a shared CPU stalls
 
 
 def test_use_sim_time_stamps_diagnostics_from_clock(node, probe):
