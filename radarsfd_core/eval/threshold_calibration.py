@@ -38,6 +38,7 @@ class ThresholdCalibration(NamedTuple):
     val_trajs: list[int]
     every: int
     written_to: Path | None
+    written_field: str | None = None  # "point_threshold" or 'point_thresholds["1x4"]': what was written
 
 
 class ValidationOutputs(NamedTuple):
@@ -115,7 +116,7 @@ def calibrate_point_threshold(
     outputs = validation_outputs(processor, radarhd_root, every, progress)
     sweep: dict[str, Any] = score_thresholds(outputs.bevs, outputs.lidars, candidates)
     frames, val_trajs = len(outputs.bevs), outputs.val_trajs
-    written = None
+    written = written_field = None
     if write:
         config = load_pipeline_config(processor.model_dir)
         key = setting_key(processor.settings.steps, processor.settings.samples)
@@ -125,12 +126,15 @@ def calibrate_point_threshold(
         if (processor.settings.steps, processor.settings.samples) == (config.num_inference_steps, config.ensemble_size):
             # the model's default setting: its point_threshold
             updated = replace(config, point_threshold=best, info={**config.info, "threshold_sweep": record})
+            written_field = "point_threshold"
         else:  # another setting: its own entry, the default's threshold untouched
             sweeps = {**config.info.get("threshold_sweeps", {}), key: record}
+            written_field = f"point_thresholds[{key!r}]"
             updated = replace(config, point_thresholds={**config.point_thresholds, key: best},
                               info={**config.info, "threshold_sweeps": sweeps})
         written = write_pipeline_config(processor.model_dir, updated)
-    return ThresholdCalibration(float(sweep["threshold"]), sweep["per_threshold"], frames, list(val_trajs), every, written)
+    return ThresholdCalibration(float(sweep["threshold"]), sweep["per_threshold"], frames, list(val_trajs), every, written,
+                                written_field)
 
 
 def format_calibration(result: ThresholdCalibration) -> str:
@@ -141,5 +145,5 @@ def format_calibration(result: ThresholdCalibration) -> str:
         lines.append(f"  threshold {thr:<6} CD {m['cd_mean']:.4f} / {m['cd_median']:.4f}  "
                      f"MHD {m['mhd_mean']:.4f} / {m['mhd_median']:.4f}{mark}")
     if result.written_to is not None:
-        lines.append(f"wrote point_threshold {result.threshold} to {result.written_to}")
+        lines.append(f"wrote {result.written_field} {result.threshold} to {result.written_to}")
     return "\n".join(lines)

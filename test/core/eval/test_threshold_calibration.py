@@ -56,6 +56,7 @@ def test_calibrate_another_setting_writes_its_own_entry(radarhd_root, model_dir,
 
     assert main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "400",
                  "--thresholds", "0.3,0.45", "--samples", "4", "--write", "--no-progress"]) == 0
+    assert "wrote point_thresholds['1x4']" in capsys.readouterr().out
     after = load_pipeline_config(model_dir)
     assert after.point_threshold == 0.5 and set(after.point_thresholds) == {"1x4"}
     assert after.point_thresholds["1x4"] in (0.3, 0.45) and "1x4" in after.info["threshold_sweeps"]
