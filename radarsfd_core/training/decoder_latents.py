@@ -33,10 +33,10 @@ from tqdm import tqdm
 from radarsfd_core.errors import DatasetError
 from radarsfd_core.model.models.conditioning import encode_latent
 from radarsfd_core.training.data import PairSource, lidar_to_target
+from radarsfd_core.training.latent_cache import open_latent_array
 
 __all__ = ["DecoderLatents", "build_decoder_latents", "teacher_fingerprint"]
 
-LATENT_SHAPE = (4, 32, 64)
 _TEACHER_FILES = ("vae/config.json", "vae/diffusion_pytorch_model.safetensors", "unet/config.json",
                   "unet/diffusion_pytorch_model.safetensors", "scheduler/scheduler_config.json")
 #: pipeline_config.json fields that change the predicted latent
@@ -64,12 +64,7 @@ def teacher_fingerprint(teacher_dir: str | Path) -> str:
 
 
 def _open(path: Path, n: int, mode: str) -> np.ndarray:
-    if mode == "w+":
-        return np.lib.format.open_memmap(path, mode="w+", dtype=np.float16, shape=(n, *LATENT_SHAPE))
-    arr = np.load(path, mmap_mode=mode)
-    if arr.shape != (n, *LATENT_SHAPE) or arr.dtype != np.float16:
-        raise DatasetError(f"decoder latents: {path} has {arr.dtype} {arr.shape}, expected float16 {(n, *LATENT_SHAPE)}")
-    return arr
+    return open_latent_array(path, n, mode, "decoder latents")
 
 
 @torch.no_grad()

@@ -28,7 +28,7 @@ from radarsfd_core.model.models.autoencoder import autoencoder_fingerprint
 from radarsfd_core.model.models.conditioning import encode_latent, radar_latent
 from radarsfd_core.training.data import PairSource, lidar_to_target
 
-__all__ = ["CacheInterrupted", "LatentCache", "build_latent_cache", "cache_dir_for"]
+__all__ = ["CacheInterrupted", "LatentCache", "build_latent_cache", "cache_dir_for", "open_latent_array"]
 
 LATENT_SHAPE = (4, 32, 64)
 
@@ -45,12 +45,14 @@ def cache_dir_for(root: str | Path, vae: torch.nn.Module, source: PairSource, al
     return Path(root) / f"{autoencoder_fingerprint(vae)}-{alignment}-{lidar_target}-{source.key}"
 
 
-def _open(path: Path, n: int, mode: str) -> np.memmap:
+def open_latent_array(path: Path, n: int, mode: str, what: str = "latent cache") -> np.memmap:
+    """A float16 ``(n, 4, 32, 64)`` latent array on disk: created (``w+``) or opened and checked
+    (DatasetError naming ``what`` and the file when its dtype or shape is wrong)."""
     if mode == "w+":
         return np.lib.format.open_memmap(path, mode="w+", dtype=np.float16, shape=(n, *LATENT_SHAPE))
     arr = np.load(path, mmap_mode=mode)
     if arr.shape != (n, *LATENT_SHAPE) or arr.dtype != np.float16:
-        raise DatasetError(f"latent cache: {path} has {arr.dtype} {arr.shape}, expected float16 {(n, *LATENT_SHAPE)}")
+        raise DatasetError(f"{what}: {path} has {arr.dtype} {arr.shape}, expected float16 {(n, *LATENT_SHAPE)}")
     return arr
 
 
@@ -91,8 +93,8 @@ def _build_locked(vae, source, out, alignment, lidar_target, batch_size, device,
         if meta.get("n") != n:
             meta = {}
     mode = "r+" if meta else "w+"
-    radar_z = _open(out / "radar_z.npy", n, mode)
-    lidar_z = _open(out / "lidar_z.npy", n, mode)
+    radar_z = open_latent_array(out / "radar_z.npy", n, mode)
+    lidar_z = open_latent_array(out / "lidar_z.npy", n, mode)
     start = int(meta.get("n_done", 0))
     if not meta:
         meta = dict(n=n, n_done=0, alignment=alignment, lidar_target=lidar_target, pairs_key=source.key,
@@ -127,7 +129,7 @@ def _build_locked(vae, source, out, alignment, lidar_target, batch_size, device,
         radar_z.flush(), lidar_z.flush()
         meta["n_done"] = n
         meta_path.write_text(json.dumps(meta))
-        radar_z, lidar_z = _open(out / "radar_z.npy", n, "r"), _open(out / "lidar_z.npy", n, "r")
+        radar_z, lidar_z = open_latent_array(out / "radar_z.npy", n, "r"), open_latent_array(out / "lidar_z.npy", n, "r")
     elif mode == "r+":
-        radar_z, lidar_z = _open(out / "radar_z.npy", n, "r"), _open(out / "lidar_z.npy", n, "r")
+        radar_z, lidar_z = open_latent_array(out / "radar_z.npy", n, "r"), open_latent_array(out / "lidar_z.npy", n, "r")
     return LatentCache(radar_z=radar_z, lidar_z=lidar_z, dir=out)
