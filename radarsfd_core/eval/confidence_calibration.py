@@ -77,19 +77,19 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
         parts = [p for t in selected for p in per_traj[t]]
         return np.concatenate([c for c, _ in parts]), np.concatenate([h for _, h in parts])
 
-    raw_total = calibrated_total = 0.0
-    n_total = 0
-    for half in halves:
-        if gather(half)[0].size == 0:
+    gathered = [gather(half) for half in halves]  # each half's (confidence, correct), concatenated once
+    for half, (conf, _) in zip(halves, gathered):
+        if conf.size == 0:
             raise ConfigError(f"confidence calibration: no points above the threshold {s.point_threshold} on "
                               f"validation trajectories {half}; use more frames (a smaller every)")
-    for fit_half, test_half in ((halves[0], halves[1]), (halves[1], halves[0])):
-        cmap = fit_confidence_map(_counts(*gather(fit_half), bins))
-        conf, hit = gather(test_half)
+    raw_total = calibrated_total = 0.0
+    n_total = 0
+    for fit, (conf, hit) in ((gathered[0], gathered[1]), (gathered[1], gathered[0])):
+        cmap = fit_confidence_map(_counts(*fit, bins))
         raw_total += _counts(conf, hit, bins).ece() * conf.size
         calibrated_total += _counts(conf, hit, bins, cmap).ece() * conf.size
         n_total += conf.size
-    conf_all, hit_all = gather(trajs)
+    conf_all, hit_all = np.concatenate([g[0] for g in gathered]), np.concatenate([g[1] for g in gathered])
     x, y = fit_confidence_map(_counts(conf_all, hit_all, bins))
     written = None
     key = setting_key(s.steps, s.samples)
