@@ -20,6 +20,8 @@ from radarsfd_core.errors import RadarSFDError
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("radarsfd_core.commands.evaluate", "score methods on RadarHD data with the RadarHD protocol"),
     "simulate": ("radarsfd_core.commands.simulate", "write a simulated radar + lidar ROS 2 bag"),
+    "sim-pairs": ("radarsfd_core.commands.sim_pairs",
+                  "write simulated radar BEV / lidar label pairs (domain-randomised) as pair files"),
     "bag-replay": ("radarsfd_core.commands.bag_replay", "replay a recorded bag through the node's per-frame code, scored"),
     "calibrate-threshold": ("radarsfd_core.commands.calibrate_threshold",
                             "choose a model's point threshold on the validation split"),

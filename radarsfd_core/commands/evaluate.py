@@ -1,4 +1,5 @@
-"""``radarsfd evaluate``: score radar input, CFAR, RadarHD and our model on RadarHD data."""
+"""``radarsfd evaluate``: score radar input, CFAR, RadarHD and our model on RadarHD data, or on a
+folder of pair files (``--pairs``: simulated scenes from ``radarsfd sim-pairs``, bag-derived pairs)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from radarsfd_core.model.backends import add_backend_arguments
 from radarsfd_core.eval.evaluate import (
     BatchPredictor,
     Method,
+    evaluate_pair_files,
     evaluate_radarhd,
     format_table,
     parse_trajs,
@@ -25,6 +27,8 @@ METHODS = ("radar_input", "cfar", "radarsfd")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the evaluate options."""
     parser.add_argument("--radarhd", type=Path, default=None, help="RadarHD clone root (default: $RADARSFD_RADARHD or ../shared/radarhd)")
+    parser.add_argument("--pairs", type=Path, default=None,
+                        help="score the pair files (*.npz) of this folder instead of RadarHD (e.g. radarsfd sim-pairs output)")
     parser.add_argument("--split", choices=("train", "test"), default="test")
     parser.add_argument("--trajs", default=None, help="comma-separated trajectory ids, e.g. 117,132")
     parser.add_argument("--every", type=int, default=1, help="keep frame indices divisible by N")
@@ -79,21 +83,26 @@ def build_methods(args: argparse.Namespace) -> dict[str, Method]:
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate, write the outputs, print the table."""
-    root = args.radarhd or default_radarhd_root()
+    if args.pairs is not None and (args.radarhd is not None or args.trajs is not None):
+        raise ConfigError("--pairs: scores a folder of pair files; --radarhd and --trajs select RadarHD frames, not both")
     methods = build_methods(args)
-    result = evaluate_radarhd(
-        root,
-        methods,
-        split=args.split,
-        trajs=parse_trajs(args.trajs),
-        every=args.every,
-        save_predictions=args.save_predictions,
-        progress=not args.no_progress,
-        batch_size=args.batch_size,
-        workers=args.workers,
-    )
-    settings = {"split": args.split, "trajs": args.trajs, "every": args.every, "model": str(args.model or default_model_dir())}
-    write_evaluation_outputs(args.out, result, extra={"settings": settings}, title=f"RadarHD {args.split}")
+    common = dict(save_predictions=args.save_predictions, progress=not args.no_progress,
+                  batch_size=args.batch_size, workers=args.workers)
+    model = str(args.model or default_model_dir())
+    if args.pairs is not None:
+        result = evaluate_pair_files(args.pairs, methods, every=args.every, **common)
+        settings = {"pairs": str(args.pairs), "every": args.every, "model": model}
+        title = f"pairs {args.pairs.name}"
+    else:
+        root = args.radarhd or default_radarhd_root()
+        result = evaluate_radarhd(root, methods, split=args.split, trajs=parse_trajs(args.trajs), every=args.every,
+                                  **common)
+        settings = {"split": args.split, "trajs": args.trajs, "every": args.every, "model": model}
+        title = f"RadarHD {args.split}"
+    for key in ("steps", "samples"):
+        if getattr(args, key) is not None:
+            settings[key] = getattr(args, key)
+    write_evaluation_outputs(args.out, result, extra={"settings": settings}, title=title)
     print(format_table(result.summary, len(result.frames)))
     print(f"wrote {args.out / 'metrics.json'}")
     return 0

@@ -6,7 +6,9 @@ Outputs of one evaluation directory (also written by ``bag_replay``)::
     per_frame.csv   traj,index,method,cd,mhd,n_pred,n_gt
     cdf.png         per-frame CD / MHD cumulative distributions
 
-All methods are scored on the same frames. On the RadarHD test split those are the frames
+Frames come from a RadarHD clone (:func:`evaluate_radarhd`) or from a folder of pair files
+(:func:`evaluate_pair_files`: simulated scenes, bag-derived pairs). All methods are scored on the
+same frames. On the RadarHD test split those are the frames
 RadarHD published predictions for (every 5th index from 40 on), so our numbers and
 theirs are comparable frame for frame.
 
@@ -37,6 +39,7 @@ from radarsfd_core.io.datasets.radarhd import (
     radarhd_prediction_path,
 )
 from radarsfd_core.errors import ConfigError, DatasetError
+from radarsfd_core.io.datasets.pair_files import PairFrame, list_pair_frames, read_pair_file
 from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
 from radarsfd_core.eval.metrics import FrameScore, plot_cdf, score_polar_predictions, summarize
 
@@ -46,6 +49,7 @@ __all__ = [
     "FrameId",
     "Predictor",
     "default_workers",
+    "evaluate_pair_files",
     "evaluate_radarhd",
     "format_table",
     "parse_trajs",
@@ -54,8 +58,10 @@ __all__ = [
     "write_evaluation_outputs",
 ]
 
-#: A method: (pair, radar uint8 256 x 64) -> predicted polar uint8 image (256 x W).
-Predictor = Callable[[RadarHDPair, np.ndarray], np.ndarray]
+#: The frame a method is asked about: a RadarHD pair or a pair file's pair (both have traj, index).
+Frame = Union[RadarHDPair, PairFrame]
+#: A method: (frame, radar uint8 256 x 64) -> predicted polar uint8 image (256 x W).
+Predictor = Callable[[Frame, np.ndarray], np.ndarray]
 
 
 class BatchPredictor(NamedTuple):
@@ -64,7 +70,7 @@ class BatchPredictor(NamedTuple):
     ``predict(pairs, radars)``: ``radars`` uint8 ``(B, 256, 64)`` -> B polar uint8 images.
     """
 
-    predict: Callable[[Sequence[RadarHDPair], np.ndarray], Sequence[np.ndarray]]
+    predict: Callable[[Sequence[Frame], np.ndarray], Sequence[np.ndarray]]
 
 
 Method = Union[Predictor, BatchPredictor]
@@ -139,47 +145,97 @@ def evaluate_radarhd(
     ``batch_size`` frames are predicted together; ``workers`` threads score them (None: one
     per CPU, 0: in the calling thread). Neither changes a score.
     """
+    pairs, has_radarhd = radarhd_frames(root, split, trajs, every)
+    all_methods: dict[str, Method] = dict(methods)
+    if include_radarhd and has_radarhd:
+        all_methods["radarhd"] = radarhd_predictor(root)
+    return _evaluate_frames(
+        pairs, all_methods,
+        load_radars=lambda batch: np.stack([load_png(p.radar_path, (N_RANGE, RADAR_AZ_BINS)) for p in batch]),
+        load_lidar=lambda pair: load_png(pair.lidar_path, (N_RANGE, LIDAR_AZ_BINS)),
+        desc=f"evaluate {split}", save_predictions=save_predictions, progress=progress,
+        batch_size=batch_size, workers=workers)
+
+
+def evaluate_pair_files(
+    folder: str | Path,
+    methods: Mapping[str, Method],
+    every: int = 1,
+    save_predictions: str | Path | None = None,
+    progress: bool = True,
+    batch_size: int = 8,
+    workers: int | None = None,
+) -> EvaluationResult:
+    """Score ``methods`` on every ``every``-th pair of the pair files in ``folder``
+    (:mod:`radarsfd_core.io.datasets.pair_files`, e.g. ``radarsfd sim-pairs``), the same protocol."""
+    frames = list_pair_frames(folder, every)
+    files: dict[Path, tuple[np.ndarray, np.ndarray]] = {}
+
+    def arrays(frame: PairFrame) -> tuple[np.ndarray, np.ndarray]:
+        if frame.path not in files:  # a folder's pair files are small (tens of kB compressed each)
+            files[frame.path] = read_pair_file(frame.path)
+        return files[frame.path]
+
+    for frame in frames:  # read (and check) every file before the first model call
+        arrays(frame)
+    return _evaluate_frames(
+        frames, methods,
+        load_radars=lambda batch: np.stack([arrays(f)[0][f.index] for f in batch]),
+        load_lidar=lambda frame: arrays(frame)[1][frame.index],
+        desc=f"evaluate {Path(folder).name}", save_predictions=save_predictions, progress=progress,
+        batch_size=batch_size, workers=workers)
+
+
+def _evaluate_frames(
+    frames: Sequence[Frame],
+    methods: Mapping[str, Method],
+    load_radars: Callable[[Sequence[Frame]], np.ndarray],
+    load_lidar: Callable[[Frame], np.ndarray],
+    desc: str,
+    save_predictions: str | Path | None,
+    progress: bool,
+    batch_size: int,
+    workers: int | None,
+) -> EvaluationResult:
+    """The one scoring loop: batches of ``frames`` (each with ``traj`` and ``index``) through every
+    method, scored against ``load_lidar(frame)`` in the scoring threads."""
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ConfigError(f"batch_size: expected an integer >= 1, got {batch_size!r}")
     n_workers = default_workers() if workers is None else workers
     if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 0:
         raise ConfigError(f"workers: expected an integer >= 0, got {workers!r}")
-    pairs, has_radarhd = radarhd_frames(root, split, trajs, every)
-    all_methods: dict[str, Method] = dict(methods)
-    if include_radarhd and has_radarhd:
-        all_methods["radarhd"] = radarhd_predictor(root)
-    scores: dict[str, list[FrameScore]] = {name: [] for name in all_methods}
+    scores: dict[str, list[FrameScore]] = {name: [] for name in methods}
     save_dir = Path(save_predictions) if save_predictions else None
     if save_dir:
-        for name in all_methods:
+        for name in methods:
             (save_dir / name).mkdir(parents=True, exist_ok=True)
 
     def collect(frame_scores: dict[str, FrameScore]) -> None:
-        for name in all_methods:
+        for name in methods:
             scores[name].append(frame_scores[name])
         bar.update(1)
 
-    with tqdm(total=len(pairs), desc=f"evaluate {split}", unit="frame", disable=not progress) as bar, \
+    with tqdm(total=len(frames), desc=desc, unit="frame", disable=not progress) as bar, \
             _Scorer(n_workers) as scorer:
-        for start in range(0, len(pairs), batch_size):
-            batch = pairs[start:start + batch_size]
-            radars = np.stack([load_png(p.radar_path, (N_RANGE, RADAR_AZ_BINS)) for p in batch])
-            preds = {name: _predict_batch(name, method, batch, radars) for name, method in all_methods.items()}
-            for i, pair in enumerate(batch):
-                frame_preds = {name: preds[name][i] for name in all_methods}
+        for start in range(0, len(frames), batch_size):
+            batch = frames[start:start + batch_size]
+            radars = load_radars(batch)
+            preds = {name: _predict_batch(name, method, batch, radars) for name, method in methods.items()}
+            for i, frame in enumerate(batch):
+                frame_preds = {name: preds[name][i] for name in methods}
                 if save_dir:
                     for name, pred in frame_preds.items():
-                        Image.fromarray(pred).save(save_dir / name / f"{pair.traj}_{pair.index}.png")
-                scorer.submit(pair.lidar_path, frame_preds)
+                        Image.fromarray(pred).save(save_dir / name / f"{frame.traj}_{frame.index}.png")
+                scorer.submit(lambda frame=frame: load_lidar(frame), frame_preds)
             for frame_scores in scorer.finished():
                 collect(frame_scores)
         for frame_scores in scorer.drain():
             collect(frame_scores)
-    frames = [FrameId(p.traj, p.index) for p in pairs]
-    return EvaluationResult(frames, scores, {name: summarize(s) for name, s in scores.items()})
+    ids = [FrameId(f.traj, f.index) for f in frames]
+    return EvaluationResult(ids, scores, {name: summarize(s) for name, s in scores.items()})
 
 
-def _predict_batch(name: str, method: Method, pairs: Sequence[RadarHDPair], radars: np.ndarray) -> list[np.ndarray]:
+def _predict_batch(name: str, method: Method, pairs: Sequence[Frame], radars: np.ndarray) -> list[np.ndarray]:
     """One method's polar uint8 predictions of a batch, checked (DatasetError naming the method)."""
     if isinstance(method, BatchPredictor):
         preds = [np.asarray(p) for p in method.predict(pairs, radars)]
@@ -193,9 +249,9 @@ def _predict_batch(name: str, method: Method, pairs: Sequence[RadarHDPair], rada
     return preds
 
 
-def _score_frame(lidar_path: Path, preds: dict[str, np.ndarray]) -> dict[str, FrameScore]:
+def _score_frame(load_lidar: Callable[[], np.ndarray], preds: dict[str, np.ndarray]) -> dict[str, FrameScore]:
     """Score one frame's predictions against its lidar image (runs in a scoring thread)."""
-    return score_polar_predictions(preds, load_png(lidar_path, (N_RANGE, LIDAR_AZ_BINS)))
+    return score_polar_predictions(preds, load_lidar())
 
 
 class _Scorer:
@@ -220,11 +276,11 @@ class _Scorer:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=exc[0] is not None)
 
-    def submit(self, lidar_path: Path, preds: dict[str, np.ndarray]) -> None:
+    def submit(self, load_lidar: Callable[[], np.ndarray], preds: dict[str, np.ndarray]) -> None:
         if self._pool is None:
-            self._pending.append(_score_frame(lidar_path, preds))
+            self._pending.append(_score_frame(load_lidar, preds))
         else:
-            self._pending.append(self._pool.submit(_score_frame, lidar_path, preds))
+            self._pending.append(self._pool.submit(_score_frame, load_lidar, preds))
 
     def finished(self) -> Iterable[dict[str, FrameScore]]:
         """Scores of the oldest frames that are done; waits while too many are queued."""

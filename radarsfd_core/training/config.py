@@ -30,6 +30,8 @@ _COMMON_DATA = dict(
     max_train_pairs=None,  # cap (evenly spaced) for debugging
     mirror=False,  # add the left-right mirror of every training pair (azimuth axis flipped)
     teacher_targets=None,  # folder from `radarsfd distill-targets`: training pairs learn the teacher's masks
+    sim_pairs=None,  # folder from `radarsfd sim-pairs`: simulated pairs added to the training pairs only
+    sim_fraction=0.2,  # share of the training pairs that are simulated when sim_pairs is set (0 < f < 1)
     lidar_target="binary",  # binary: pixel > 0 -> 1.0; intensity: pixel / 255
 )
 

@@ -5,8 +5,11 @@ stable ``key`` (names every pair; the latent cache hashes it). Two sources:
 
 - RadarHD ``dataset_5`` train split via :mod:`radarsfd_core.io.datasets.radarhd`; validation is whole
   held-out *training* trajectories (``train_val_trajectories``), never the test split;
-- a folder of ``*.npz`` files (simulator or bag-derived pairs) each holding ``radar`` (N,256,64) and
-  ``lidar`` (N,256,512) uint8 arrays (or single 2-D images); validation holds out whole files.
+- a folder of ``*.npz`` pair files (:mod:`radarsfd_core.io.datasets.pair_files`: simulator or
+  bag-derived pairs); validation holds out whole files.
+
+``data.sim_pairs`` adds simulated pair files (``radarsfd sim-pairs``) to the *training* pairs of
+either source, as ``data.sim_fraction`` of them; validation stays real.
 """
 
 from __future__ import annotations
@@ -21,16 +24,14 @@ import torch
 from torch.utils.data import Dataset
 
 from radarsfd_core.errors import ConfigError, DatasetError
+from radarsfd_core.io.datasets.pair_files import LIDAR_SHAPE, RADAR_SHAPE, count_pairs, list_pair_files, read_pair_file
 
 __all__ = ["BevDataset", "LatentPairDataset", "PairSource", "lidar_to_target", "make_sources", "with_mirrors",
-           "with_teacher_targets"]
-
-RADAR_SHAPE = (256, 64)
-LIDAR_SHAPE = (256, 512)
+           "with_sim_pairs", "with_teacher_targets"]
 
 
 class PairRef(NamedTuple):
-    """Where one pair lives: RadarHD (radar_path, lidar_path) or npz (file, index)."""
+    """Where one pair lives: RadarHD PNGs (radar_path, lidar_path) or a pair file (file, file, index)."""
 
     name: str
     radar: str
@@ -69,20 +70,15 @@ class PairSource:
         return radar, lidar
 
     def _load_unmirrored(self, ref: PairRef) -> tuple[np.ndarray, np.ndarray]:
-        if self.kind == "radarhd":
+        if not ref.radar.endswith(".npz"):
             from radarsfd_core.io.datasets.radarhd import load_png
 
             return load_png(ref.radar, RADAR_SHAPE), load_png(ref.lidar, LIDAR_SHAPE)
         data = self._npz_cache.get(ref.radar)
         if data is None:
-            try:
-                data = dict(np.load(ref.radar))
-            except (OSError, ValueError) as err:
-                raise DatasetError(f"{ref.radar}: cannot read npz ({err})") from None
+            data = read_pair_file(ref.radar)
             self._npz_cache = {ref.radar: data}  # keep one file open
-        radar, lidar = data["radar"], data["lidar"]
-        if radar.ndim == 3:
-            radar, lidar = radar[ref.index], lidar[ref.index]
+        radar, lidar = data[0][ref.index], data[1][ref.index]
         return _check(radar, RADAR_SHAPE, ref.radar), _check(lidar, LIDAR_SHAPE, ref.radar)
 
     def subset(self, idx: Sequence[int]) -> "PairSource":
@@ -101,22 +97,11 @@ def _evenly(n: int, cap: int | None) -> list[int]:
     return sorted({int(round(x)) for x in np.linspace(0, n - 1, int(cap))})
 
 
-def _npz_refs(folder: Path) -> dict[str, list[PairRef]]:
-    files = sorted(folder.glob("*.npz"))
-    if not files:
-        raise DatasetError(f"data.npz_dir: no *.npz files in {folder}")
+def _npz_refs(folder: Path, what: str = "data.npz_dir", prefix: str = "") -> dict[str, list[PairRef]]:
+    """Pair refs of every pair file in ``folder``, per file name (names gain ``prefix``)."""
     out: dict[str, list[PairRef]] = {}
-    for f in files:
-        try:
-            with np.load(f) as z:
-                if "radar" not in z or "lidar" not in z:
-                    raise DatasetError(f"{f}: needs arrays 'radar' and 'lidar', has {sorted(z.files)}")
-                n = z["radar"].shape[0] if z["radar"].ndim == 3 else 1
-                if (z["lidar"].shape[0] if z["lidar"].ndim == 3 else 1) != n:
-                    raise DatasetError(f"{f}: radar and lidar counts differ")
-        except (OSError, ValueError) as err:
-            raise DatasetError(f"{f}: cannot read npz ({err})") from None
-        out[f.name] = [PairRef(f"{f.name}:{i}", str(f), str(f), i) for i in range(n)]
+    for f in list_pair_files(folder, what):
+        out[f.name] = [PairRef(f"{prefix}{f.name}:{i}", str(f), str(f), i) for i in range(count_pairs(f))]
     return out
 
 
@@ -153,6 +138,8 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
     val = val.subset(_evenly(len(val), data_cfg.get("max_val_frames")))
     if data_cfg.get("teacher_targets"):
         train = with_teacher_targets(train, Path(data_cfg["teacher_targets"]))
+    if data_cfg.get("sim_pairs"):
+        train = with_sim_pairs(train, Path(data_cfg["sim_pairs"]), data_cfg.get("sim_fraction", 0.2))
     if data_cfg.get("mirror"):
         train = with_mirrors(train)
     if len(train) == 0 or len(val) == 0:
@@ -173,6 +160,21 @@ def with_teacher_targets(source: PairSource, folder: Path) -> PairSource:
     refs = [ref._replace(name=f"{ref.name}@teacher-{digest}", lidar=str(folder / f"{ref.name}.png"))
             for ref in source.refs]
     return PairSource(refs, source.kind)
+
+
+def with_sim_pairs(source: PairSource, folder: Path, fraction: float) -> PairSource:
+    """``source`` plus simulated pairs from ``folder`` making up ``fraction`` of the result, spread
+    evenly over the folder's files (so every recording contributes). Names gain ``sim/``, so the
+    latent cache and the pair key tell a mixed source from the real one."""
+    if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0 < fraction < 1:
+        raise ConfigError(f"data.sim_fraction: expected a number strictly between 0 and 1, got {fraction!r}")
+    sim = [ref for refs in _npz_refs(folder, "data.sim_pairs", prefix="sim/").values() for ref in refs]
+    wanted = int(round(len(source) * fraction / (1.0 - fraction)))
+    if wanted > len(sim):
+        raise DatasetError(f"data.sim_pairs: sim_fraction {fraction} of {len(source)} real pairs needs {wanted} "
+                           f"simulated pairs, {folder} has {len(sim)}; write more with radarsfd sim-pairs")
+    picked = [sim[i] for i in _evenly(len(sim), wanted)]
+    return PairSource(source.refs + picked, f"{source.kind}+sim")
 
 
 def with_mirrors(source: PairSource) -> PairSource:

@@ -58,11 +58,12 @@ def test_worker_scores_come_back_in_submission_order(radarhd_root):
     pairs, _ = radarhd_frames(radarhd_root, **FRAMES)
     preds = [{"radar_input": load_png(p.radar_path, (256, 64))} for p in pairs]
     preds[0] = {"radar_input": np.full((256, 512), 255, np.uint8)}
+    loaders = [lambda pair=pair: load_png(pair.lidar_path, (256, 512)) for pair in pairs]
     with _Scorer(2) as scorer:
-        for pair, pred in zip(pairs, preds):
-            scorer.submit(pair.lidar_path, pred)
+        for load_lidar, pred in zip(loaders, preds):
+            scorer.submit(load_lidar, pred)
         got = list(scorer.finished()) + list(scorer.drain())
-    assert got == [_score_frame(pair.lidar_path, pred) for pair, pred in zip(pairs, preds)]
+    assert got == [_score_frame(load_lidar, pred) for load_lidar, pred in zip(loaders, preds)]
 
 
 def test_shipped_model_batched_equals_per_frame(radarhd_root):
