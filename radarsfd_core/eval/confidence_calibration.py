@@ -56,7 +56,7 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
     """Fit, cross-check and optionally store the confidence map of one sampling setting (module docstring)."""
     from radarsfd_core.eval.threshold_calibration import validation_outputs
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config, setting_key, write_pipeline_config
+    from radarsfd_core.model.pipelines.pipeline_config import load_pipeline_config, setting_key, write_pipeline_config
 
     if not 0.0 < radius_m < 1.0:
         raise ConfigError(f"radius_m: expected in (0, 1) metres, got {radius_m}")

@@ -105,7 +105,7 @@ def calibrate_point_threshold(
     ``point_thresholds["STEPSxK"]`` entry (the default's threshold untouched).
     """
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config, setting_key, write_pipeline_config
+    from radarsfd_core.model.pipelines.pipeline_config import load_pipeline_config, setting_key, write_pipeline_config
     from radarsfd_core.training.validation import score_thresholds
 
     candidates = check_thresholds(thresholds)

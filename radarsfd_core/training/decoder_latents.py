@@ -50,7 +50,7 @@ class DecoderLatents(dict):
 
 def teacher_fingerprint(teacher_dir: str | Path) -> str:
     """sha256 (first 16 hex) of the teacher's vae, U-Net and scheduler files and latent-shaping pipeline fields."""
-    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config
+    from radarsfd_core.model.pipelines.pipeline_config import load_pipeline_config
 
     h = hashlib.sha256()
     for rel in _TEACHER_FILES:

@@ -70,7 +70,7 @@ def load_backend(model_dir: str | Path, backend: str = "auto", device: str = "cp
         backend = "torch"
     reason = None
     if backend == "auto":
-        from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config
+        from radarsfd_core.model.pipelines.pipeline_config import load_pipeline_config
 
         load_pipeline_config(model_dir)  # a broken model is an error, not a reason to fall back
     if backend in ("auto", "onnxruntime"):

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
-    from radarsfd_core.model.pipelines.radarsfd_pipeline import PipelineConfig, RadarSFDOutput
+    from radarsfd_core.model.pipelines.pipeline_config import PipelineConfig, RadarSFDOutput
 
 __all__ = ["BACKENDS", "BackendFallbackWarning", "InferenceBackend"]
 

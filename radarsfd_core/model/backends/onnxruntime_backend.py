@@ -5,7 +5,8 @@ eager torch, and it does not collapse when other processes compete for the cores
 
 One step (the default) is one call of ``single_step.onnx``; more steps run ``encode.onnx`` once,
 ``unet_step.onnx`` per step with diffusers' DDIM arithmetic in Python in between, and
-``decode.onnx`` once. x_T comes from :func:`initial_latents` with the same seeded torch generator
+``decode.onnx`` once. Loading reads the scheduler's config only; diffusers' DDIMScheduler (and with it
+diffusers, ~5 CPU s to import) is built on the first multi-step call. x_T comes from :func:`initial_latents` with the same seeded torch generator
 as the torch backend, so both give the same samples for the same seed. Graphs are float32.
 """
 
@@ -20,14 +21,15 @@ import torch
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.backends.base import InferenceBackend
 from radarsfd_core.model.backends.graphs import verify_graphs
-from radarsfd_core.model.pipelines.radarsfd_pipeline import (
+from radarsfd_core.model.pipelines.pipeline_config import (
     LIDAR_SHAPE,
     RadarSFDOutput,
-    RadarSFDPipeline,
+    check_radar_input,
     initial_latents,
     load_pipeline_config,
-    load_scheduler,
+    read_scheduler_config,
     resolve_sampling,
+    single_step_timestep,
 )
 
 __all__ = ["OnnxRuntimeBackend", "ort_providers"]
@@ -84,13 +86,13 @@ class OnnxRuntimeBackend(InferenceBackend):
         self.device = str(device)
         self.config = load_pipeline_config(self.model_dir)
         self.manifest = verify_graphs(self.model_dir, self.config)
-        self.scheduler = load_scheduler(self.model_dir, self.config)
-        self.scheduler.set_timesteps(1)
-        if int(self.scheduler.timesteps[0]) != self.manifest.single_step_timestep:
+        t_single = single_step_timestep(read_scheduler_config(self.model_dir, self.config))
+        if t_single != self.manifest.single_step_timestep:
             raise CheckpointError(
                 f"onnx graphs: stale, the single-step graph runs t = {self.manifest.single_step_timestep} but the "
-                f"scheduler's one step is t = {int(self.scheduler.timesteps[0])}; re-run `radarsfd export {self.model_dir}`"
+                f"scheduler's one step is t = {t_single}; re-run `radarsfd export {self.model_dir}`"
             )
+        self._scheduler: Any = None
         self._providers = ort_providers(self.device)
         self._threads = int(threads or 0)
         self._sessions: dict[str, Any] = {}
@@ -114,15 +116,24 @@ class OnnxRuntimeBackend(InferenceBackend):
                 raise CheckpointError(f"onnx graphs: onnxruntime cannot load {path}: {type(err).__name__}: {err}") from None
         return self._sessions[name]
 
+    @property
+    def scheduler(self) -> Any:
+        """diffusers' DDIMScheduler of the model directory (built on first use: multi-step sampling)."""
+        if self._scheduler is None:
+            from radarsfd_core.model.pipelines.radarsfd_pipeline import load_scheduler
+
+            self._scheduler = load_scheduler(self.model_dir, self.config)
+        return self._scheduler
+
     def _run(self, name: str, **inputs: np.ndarray) -> list[np.ndarray]:
         return self.session(name).run(None, inputs)
 
     def __call__(self, radar_bev: np.ndarray, steps: int | None = None, samples: int | None = None,
                  seed: int | None = 0, generator: torch.Generator | None = None) -> RadarSFDOutput:
-        """Same contract as :meth:`RadarSFDPipeline.__call__` (without explicit ``latents``)."""
+        """Same contract as ``RadarSFDPipeline.__call__`` (without explicit ``latents``)."""
         cfg = self.config
         steps, k, generator = resolve_sampling(cfg, steps, samples, seed, generator)
-        radar_t, batched = RadarSFDPipeline.check_inputs(radar_bev)  # [B,1,256,64] float32
+        radar_t, batched = check_radar_input(radar_bev)  # [B,1,256,64] float32
         radar = radar_t.numpy()
         b = radar.shape[0]
         x_t = initial_latents(cfg, (b * k, 4, *_LATENT_HW), generator, samples=k)  # [B*K,4,32,64]

@@ -23,11 +23,11 @@ from diffusers import AutoencoderTiny, UNet2DConditionModel
 
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.models.autoencoder import decode_bev, encode_bev
+from radarsfd_core.model.pipelines.pipeline_config import ALIGNMENTS  # its one home: the pipeline settings
 
 __all__ = ["ALIGNMENTS", "decode_latent", "denoise", "encode_latent", "radar_latent"]
 
 Alignment = Literal["resize_bev", "resize_latent"]
-ALIGNMENTS = ("resize_bev", "resize_latent")
 LIDAR_HW = (256, 512)
 
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -188,6 +190,52 @@ def test_stale_graph_after_alignment_changes(shipped_copy):
     cfg_file.write_text(json.dumps(cfg))
     with pytest.raises(CheckpointError, match="stale.*alignment"):
         load_backend(shipped_copy, "onnxruntime")
+
+
+@pytest.mark.parametrize("spacing, offset", [("trailing", 0), ("leading", 0), ("leading", 1), ("linspace", 0)])
+def test_single_step_timestep_from_the_config_is_diffusers(spacing, offset):
+    from diffusers import DDIMScheduler
+
+    from radarsfd_core.model.pipelines.pipeline_config import single_step_timestep
+
+    cfg = dict(json.loads((SHIPPED / "scheduler" / "scheduler_config.json").read_text()),
+               timestep_spacing=spacing, steps_offset=offset)
+    scheduler = DDIMScheduler.from_config({k: v for k, v in cfg.items() if not k.startswith("_")})
+    scheduler.set_timesteps(1)
+    assert single_step_timestep(cfg) == int(scheduler.timesteps[0])
+
+
+@pytest.mark.parametrize("change", [{"timestep_spacing": "leading"}, {"prediction_type": "epsilon"}])
+def test_scheduler_config_changed_after_export(shipped_copy, change):
+    cfg_file = shipped_copy / "scheduler" / "scheduler_config.json"
+    cfg_file.write_text(json.dumps(dict(json.loads(cfg_file.read_text()), **change)))
+    with pytest.raises(CheckpointError, match="stale, scheduler/scheduler_config.json changed"):
+        load_backend(shipped_copy, "onnxruntime")
+
+
+def test_single_step_graph_for_another_timestep_is_stale(shipped_copy):
+    manifest_file = shipped_copy / MANIFEST_NAME
+    manifest_file.write_text(json.dumps(dict(json.loads(manifest_file.read_text()), single_step_timestep=998)))
+    with pytest.raises(CheckpointError, match="stale, the single-step graph runs t = 998 but the scheduler's one step is t = 999"):
+        load_backend(shipped_copy, "onnxruntime")
+
+
+def test_onnxruntime_backend_starts_without_diffusers():
+    """The default path (auto -> onnxruntime, one step) never imports diffusers, which costs ~5 CPU s
+    at every start; multi-step sampling builds the scheduler (and imports diffusers) when first asked."""
+    code = (
+        "import sys, numpy as np\n"
+        "from radarsfd_core.frame_processing import FrameProcessor\n"
+        "fp = FrameProcessor()\n"
+        "assert fp.backend.name == 'onnxruntime', fp.backend.name\n"
+        "fp.densify_bev(np.zeros((256, 64), np.uint8))\n"
+        "print('one step', 'diffusers' in sys.modules)\n"
+        "fp.backend(np.zeros((256, 64), np.uint8), steps=2)\n"
+        "print('two steps', 'diffusers' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:2] == ["one step False", "two steps True"]
 
 
 def test_frame_processor_backend_argument(real_frames):

@@ -1,0 +1,261 @@
+"""The pipeline's settings as data, and the helpers every backend shares — without diffusers.
+
+:class:`PipelineConfig` (``DIR/pipeline_config.json``), the sampling resolution, x_T, the radar input
+check and the output type live here rather than in :mod:`.radarsfd_pipeline`, so the ONNX Runtime
+backend (the default on CPUs) loads a model without importing diffusers and its models, which cost
+about 5 CPU seconds at every start of a node, ``radarsfd evaluate`` or ``make demo``
+(docs/evaluation.md). :mod:`.radarsfd_pipeline` re-exports every name.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import torch
+
+from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.radar.bev_input import check_radar_bev
+
+__all__ = [
+    "ALIGNMENTS",
+    "LIDAR_SHAPE",
+    "PIPELINE_CONFIG_NAME",
+    "RADAR_SHAPE",
+    "SCHEDULER_CONFIG_NAME",
+    "PipelineConfig",
+    "RadarSFDOutput",
+    "check_radar_input",
+    "initial_latents",
+    "load_pipeline_config",
+    "parse_setting_key",
+    "read_scheduler_config",
+    "resolve_sampling",
+    "setting_key",
+    "single_step_timestep",
+    "write_pipeline_config",
+]
+
+#: radar alignment to the lidar latent grid (:mod:`radarsfd_core.model.models.conditioning`)
+ALIGNMENTS = ("resize_bev", "resize_latent")
+SCHEDULER_CONFIG_NAME = "scheduler_config.json"
+
+PIPELINE_CONFIG_NAME = "pipeline_config.json"
+RADAR_SHAPE = (256, 64)
+LIDAR_SHAPE = (256, 512)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Recommended inference settings, stored as ``pipeline_config.json``.
+
+    Frozen: a loaded model's settings cannot drift in memory; derive a changed copy with
+    ``dataclasses.replace(config, point_threshold=...)`` and store it with :func:`write_pipeline_config`.
+    """
+
+    conditioning: Literal["concat", "cross_attn"] = "concat"
+    alignment: Literal["resize_bev", "resize_latent"] = "resize_latent"
+    #: DDIM steps (1 = single step at t = T)
+    num_inference_steps: int = 1
+    #: ensemble size K
+    ensemble_size: int = 1
+    #: ``gaussian`` x_T (sampling) or ``zero`` (deterministic single-step / regressor)
+    init_noise: Literal["gaussian", "zero"] = "gaussian"
+    #: a BEV pixel > point_threshold (0..1) becomes a point; chosen on validation by the trainer
+    point_threshold: float = 0.5
+    #: thresholds chosen on validation for other sampling settings, keyed ``"STEPSxK"`` (``"1x4"``):
+    #: a K-sample mean is not near-binary like one sample, so its best cut differs
+    point_thresholds: dict[str, float] = field(default_factory=dict)
+    #: per sampling setting (``"STEPSxK"``), the validated map raw point confidence -> observed
+    #: frequency of a lidar return within ``radius_m``: ``{"x": [...], "y": [...], "radius_m": 0.1}``
+    #: (``radarsfd calibrate-confidence``); a setting without one publishes the raw confidence
+    confidence_maps: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: ``diffusion`` or ``regressor`` (how the U-Net was trained; regressor forces 1 step, zero x_T)
+    mode: Literal["diffusion", "regressor"] = "diffusion"
+    prediction_type: str = "v_prediction"
+    #: free-form provenance (training config name, step, validation scores)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self) -> "PipelineConfig":
+        if self.conditioning not in ("concat", "cross_attn"):
+            raise ConfigError(f"conditioning: expected 'concat' or 'cross_attn', got {self.conditioning!r}")
+        if self.alignment not in ALIGNMENTS:
+            raise ConfigError(f"alignment: expected one of {ALIGNMENTS}, got {self.alignment!r}")
+        if self.init_noise not in ("gaussian", "zero"):
+            raise ConfigError(f"init_noise: expected 'gaussian' or 'zero', got {self.init_noise!r}")
+        if self.mode not in ("diffusion", "regressor"):
+            raise ConfigError(f"mode: expected 'diffusion' or 'regressor', got {self.mode!r}")
+        if int(self.num_inference_steps) < 1 or int(self.ensemble_size) < 1:
+            raise ConfigError(
+                f"num_inference_steps / ensemble_size: expected >= 1, got {self.num_inference_steps} / {self.ensemble_size}"
+            )
+        if not 0.0 <= float(self.point_threshold) < 1.0:
+            raise ConfigError(f"point_threshold: expected in [0, 1), got {self.point_threshold}")
+        if not isinstance(self.point_thresholds, dict):
+            raise ConfigError(f"point_thresholds: expected a mapping 'STEPSxK' -> threshold, got {self.point_thresholds!r}")
+        for key, value in self.point_thresholds.items():
+            parse_setting_key(key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) < 1.0:
+                raise ConfigError(f"point_thresholds[{key!r}]: expected a number in [0, 1), got {value!r}")
+        if not isinstance(self.confidence_maps, dict):
+            raise ConfigError(f"confidence_maps: expected a mapping 'STEPSxK' -> map, got {self.confidence_maps!r}")
+        for key, cmap in self.confidence_maps.items():
+            parse_setting_key(key)
+            _check_confidence_map(key, cmap)
+        return self
+
+    def confidence_map_for(self, steps: int, samples: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The knots ``(x, y)`` of ``steps`` x ``samples``' confidence map, or None without one."""
+        cmap = self.confidence_maps.get(setting_key(steps, samples))
+        if cmap is None:
+            return None
+        return np.asarray(cmap["x"], dtype=np.float64), np.asarray(cmap["y"], dtype=np.float64)
+
+    def threshold_for(self, steps: int, samples: int) -> float:
+        """The threshold chosen for ``steps`` x ``samples``: its own entry, else :attr:`point_threshold`."""
+        return float(self.point_thresholds.get(setting_key(steps, samples), self.point_threshold))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "PipelineConfig":
+        known = {f.name for f in fields(cls)}
+        d = {k: v for k, v in d.items() if not k.startswith("_")}
+        unknown = set(d) - known
+        if unknown:
+            raise ConfigError(f"pipeline config: unknown keys {sorted(unknown)}")
+        return cls(**d).validate()
+
+
+def _check_confidence_map(key: str, cmap: Any) -> None:
+    """A confidence map: knots x strictly increasing and y non-decreasing, both in [0, 1], same length."""
+    where = f"confidence_maps[{key!r}]"
+    if not isinstance(cmap, dict) or "x" not in cmap or "y" not in cmap:
+        raise ConfigError(f"{where}: expected {{'x': [...], 'y': [...]}}, got {cmap!r}")
+    try:
+        x = np.asarray(cmap["x"], dtype=np.float64)
+        y = np.asarray(cmap["y"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: x and y must be lists of numbers") from None
+    if x.ndim != 1 or x.shape != y.shape or len(x) < 2:
+        raise ConfigError(f"{where}: x and y must be lists of the same length >= 2, got {x.shape} / {y.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()) or x.min() < 0 or x.max() > 1 or y.min() < 0 or y.max() > 1:
+        raise ConfigError(f"{where}: knots must lie in [0, 1]")
+    if np.any(np.diff(x) <= 0) or np.any(np.diff(y) < 0):
+        raise ConfigError(f"{where}: x must increase strictly and y must not decrease (the map keeps the order)")
+
+
+def setting_key(steps: int, samples: int) -> str:
+    """The ``point_thresholds`` key of a sampling setting: ``"STEPSxK"``."""
+    return f"{int(steps)}x{int(samples)}"
+
+
+def parse_setting_key(key: str) -> tuple[int, int]:
+    """``"1x4"`` -> (1, 4); ConfigError naming the key otherwise."""
+    parts = str(key).split("x")
+    if len(parts) != 2 or not all(p.isdigit() and int(p) >= 1 for p in parts):
+        raise ConfigError(f"point_thresholds: key {key!r} is not 'STEPSxK' with STEPS, K >= 1 (e.g. '1x4')")
+    return int(parts[0]), int(parts[1])
+
+
+def load_pipeline_config(path: str | Path) -> PipelineConfig:
+    """``DIR/pipeline_config.json`` -> :class:`PipelineConfig`; any defect is a CheckpointError."""
+    path = Path(path)
+    cfg_file = path / PIPELINE_CONFIG_NAME
+    if not cfg_file.is_file():
+        raise CheckpointError(f"pipeline: {path} has no {PIPELINE_CONFIG_NAME} (not a RadarSFD pipeline dir)")
+    try:
+        return PipelineConfig.from_dict(json.loads(cfg_file.read_text()))
+    except (OSError, ValueError, TypeError) as err:
+        raise CheckpointError(f"pipeline: {cfg_file} is invalid: {err}") from None
+
+
+def write_pipeline_config(path: str | Path, config: PipelineConfig) -> Path:
+    """Store ``config`` (validated) as ``DIR/pipeline_config.json``, the one writer of that file."""
+    cfg_file = Path(path) / PIPELINE_CONFIG_NAME
+    data = dict(asdict(config.validate()), _class_name="RadarSFDPipeline")
+    cfg_file.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    return cfg_file
+
+
+def initial_latents(config: PipelineConfig, shape: tuple[int, ...], generator: torch.Generator | None,
+                    samples: int = 1, device: str | torch.device = "cpu") -> torch.Tensor:
+    """Initial x_T of ``shape`` ``[B*K,4,h,w]``: zeros (regressor, or init_noise zero with one sample
+    per frame) or seeded gaussian (ensembles, so their members differ). Every backend draws here,
+    so the same seed gives the same x_T whichever backend runs the network."""
+    if config.mode == "regressor" or (config.init_noise == "zero" and samples == 1):
+        return torch.zeros(shape, device=device)
+    return torch.randn(shape, generator=generator, device=generator.device if generator else "cpu").to(device)
+
+
+def resolve_sampling(config: PipelineConfig, steps: int | None, samples: int | None, seed: int | None,
+                     generator: torch.Generator | None) -> tuple[int, int, torch.Generator | None]:
+    """(steps, K, generator) of one call: the config's defaults, 1 step for a regressor, a fresh CPU
+    generator from ``seed`` unless one is given. Every backend resolves here, so they agree on a call."""
+    steps = int(steps or config.num_inference_steps)
+    k = int(samples or config.ensemble_size)
+    if steps < 1 or k < 1:
+        raise ConfigError(f"steps / samples: expected >= 1, got {steps} / {k}")
+    if config.mode == "regressor":
+        steps = 1
+    if generator is None and seed is not None:
+        generator = torch.Generator("cpu").manual_seed(int(seed))
+    return steps, k, generator
+
+
+class RadarSFDOutput(NamedTuple):
+    """Densified BEV(s): ``bev`` and ``spread`` float32 ``(256,512)`` or ``(B,256,512)`` in [0, 1]."""
+
+    bev: np.ndarray
+    spread: np.ndarray
+
+
+def check_radar_input(radar_bev: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, bool]:
+    """Radar BEV uint8 (0..255) or float (0..1), ``(256,64)`` or ``(B,256,64)`` -> ``[B,1,256,64]`` float32.
+
+    Returns the tensor and whether the input was batched. Wrong shape, dtype, NaN/inf or float
+    values outside [0, 1] raise BevFormatError.
+    """
+    if isinstance(radar_bev, torch.Tensor):
+        arr = radar_bev.detach().cpu().numpy()
+    else:
+        arr = np.asarray(radar_bev)
+    arr = check_radar_bev(arr, shape=RADAR_SHAPE, batch=True)
+    batched = arr.ndim == 3
+    x = arr.astype(np.float32) / 255.0 if arr.dtype == np.uint8 else arr.astype(np.float32)  # a copy
+    x = x if batched else x[None]
+    return torch.from_numpy(x)[:, None], batched  # [B,1,256,64]
+
+
+def read_scheduler_config(path: str | Path, config: PipelineConfig) -> dict[str, Any]:
+    """``DIR/scheduler/scheduler_config.json`` as a dict, checked against the pipeline config's
+    prediction type (CheckpointError otherwise), without building a diffusers scheduler."""
+    cfg_file = Path(path) / "scheduler" / SCHEDULER_CONFIG_NAME
+    try:
+        sched = json.loads(cfg_file.read_text())
+    except (OSError, ValueError) as err:
+        raise CheckpointError(f"scheduler: cannot load {cfg_file}: {type(err).__name__}: {err}") from None
+    if not isinstance(sched, dict):
+        raise CheckpointError(f"scheduler: {cfg_file} must hold a mapping")
+    if sched.get("prediction_type", "epsilon") != config.prediction_type:
+        raise CheckpointError(
+            f"scheduler: prediction_type {sched.get('prediction_type', 'epsilon')!r} != pipeline config "
+            f"{config.prediction_type!r} in {path}"
+        )
+    return sched
+
+
+def single_step_timestep(scheduler_config: dict[str, Any]) -> int:
+    """The timestep diffusers' DDIMScheduler runs for ``set_timesteps(1)``, from its config: the same
+    rule for the three spacings (a test holds it to diffusers'), so a model's stale single-step graph
+    is caught at start-up without importing diffusers."""
+    n_train = int(scheduler_config.get("num_train_timesteps", 1000))
+    spacing = scheduler_config.get("timestep_spacing", "leading")
+    if spacing == "trailing":
+        return n_train - 1
+    if spacing == "leading":
+        return int(scheduler_config.get("steps_offset", 0))
+    if spacing == "linspace":
+        return 0
+    raise CheckpointError(f"scheduler: timestep_spacing {spacing!r} is not one of 'leading', 'linspace', 'trailing'")
