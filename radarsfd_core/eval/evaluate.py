@@ -168,7 +168,7 @@ def evaluate_pair_files(
 ) -> EvaluationResult:
     """Score ``methods`` on every ``every``-th pair of the pair files in ``folder``
     (:mod:`radarsfd_core.io.datasets.pair_files`, e.g. ``radarsfd sim-pairs``), the same protocol."""
-    frames = list_pair_frames(folder, every)
+    frames = list_pair_frames(folder, every)  # reads and checks every file before the first model call
     files: dict[Path, tuple[np.ndarray, np.ndarray]] = {}
 
     def arrays(frame: PairFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -176,8 +176,6 @@ def evaluate_pair_files(
             files[frame.path] = read_pair_file(frame.path)
         return files[frame.path]
 
-    for frame in frames:  # read (and check) every file before the first model call
-        arrays(frame)
     return _evaluate_frames(
         frames, methods,
         load_radars=lambda batch: np.stack([arrays(f)[0][f.index] for f in batch]),

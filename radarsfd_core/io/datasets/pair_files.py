@@ -15,12 +15,13 @@ from typing import NamedTuple
 import numpy as np
 
 from radarsfd_core.errors import DatasetError
+from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
 
 __all__ = ["LIDAR_SHAPE", "RADAR_SHAPE", "PairFrame", "count_pairs", "list_pair_files", "list_pair_frames",
            "read_pair_file", "write_pair_file"]
 
-RADAR_SHAPE = (256, 64)
-LIDAR_SHAPE = (256, 512)
+RADAR_SHAPE = (N_RANGE, RADAR_AZ_BINS)
+LIDAR_SHAPE = (N_RANGE, LIDAR_AZ_BINS)
 
 
 class PairFrame(NamedTuple):
@@ -62,7 +63,7 @@ def read_pair_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def count_pairs(path: str | Path) -> int:
-    """How many pairs a file holds (reads only the array headers' shapes via the whole file)."""
+    """How many pairs a file holds; reads and checks the whole file (pair files are tens of kB)."""
     return len(read_pair_file(path)[0])
 
 

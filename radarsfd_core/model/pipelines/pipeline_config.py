@@ -4,7 +4,7 @@
 check and the output type live here rather than in :mod:`.radarsfd_pipeline`, so the ONNX Runtime
 backend (the default on CPUs) loads a model without importing diffusers and its models, which cost
 about 5 CPU seconds at every start of a node, ``radarsfd evaluate`` or ``make demo``
-(docs/evaluation.md). :mod:`.radarsfd_pipeline` re-exports every name.
+(docs/evaluation.md). :mod:`.radarsfd_pipeline` re-exports the names it held before.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.radar.bev_input import check_radar_bev
+from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
 
 __all__ = [
     "ALIGNMENTS",
@@ -44,8 +45,8 @@ ALIGNMENTS = ("resize_bev", "resize_latent")
 SCHEDULER_CONFIG_NAME = "scheduler_config.json"
 
 PIPELINE_CONFIG_NAME = "pipeline_config.json"
-RADAR_SHAPE = (256, 64)
-LIDAR_SHAPE = (256, 512)
+RADAR_SHAPE = (N_RANGE, RADAR_AZ_BINS)
+LIDAR_SHAPE = (N_RANGE, LIDAR_AZ_BINS)
 
 
 @dataclass(frozen=True)

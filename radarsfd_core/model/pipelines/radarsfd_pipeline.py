@@ -55,6 +55,7 @@ from radarsfd_core.model.pipelines.pipeline_config import (  # noqa: F401  (re-e
     initial_latents,
     load_pipeline_config,
     parse_setting_key,
+    read_scheduler_config,
     resolve_sampling,
     setting_key,
     write_pipeline_config,
@@ -75,18 +76,13 @@ __all__ = [
 ]
 
 def load_scheduler(path: str | Path, config: PipelineConfig) -> DDIMScheduler:
-    """``DIR/scheduler`` -> DDIMScheduler, checked against the pipeline config's prediction type."""
-    sched_dir = Path(path) / "scheduler"
+    """``DIR/scheduler`` -> DDIMScheduler, its config read and checked against the pipeline config's
+    prediction type by :func:`read_scheduler_config` (the check the ONNX Runtime backend runs too)."""
+    scheduler_config = read_scheduler_config(path, config)
     try:
-        scheduler = DDIMScheduler.from_pretrained(str(sched_dir), local_files_only=True)
+        return DDIMScheduler.from_config(scheduler_config)
     except Exception as err:
-        raise CheckpointError(f"scheduler: cannot load {sched_dir}: {type(err).__name__}: {err}") from None
-    if scheduler.config.prediction_type != config.prediction_type:
-        raise CheckpointError(
-            f"scheduler: prediction_type {scheduler.config.prediction_type!r} != pipeline config "
-            f"{config.prediction_type!r} in {path}"
-        )
-    return scheduler
+        raise CheckpointError(f"scheduler: cannot load {Path(path) / 'scheduler'}: {type(err).__name__}: {err}") from None
 
 
 class RadarSFDPipeline:
