@@ -35,6 +35,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
                         "write a teacher setting's masks for distilling it into the single step"),
     "train-decoder": ("radarsfd_core.commands.train_decoder",
                       "distil a cheaper decoder against a model's frozen latent"),
+    "train-radar-encoder": ("radarsfd_core.commands.train_radar_encoder",
+                            "distil a cheaper radar encoder against a model's frozen vae encoder"),
     "export": ("radarsfd_core.commands.export", "write a model directory's ONNX graphs (the onnxruntime backend)"),
 }
 

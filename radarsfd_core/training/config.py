@@ -16,7 +16,7 @@ import yaml
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.schedulers import DEFAULT_SCHEDULE
 
-__all__ = ["AE_DEFAULTS", "DECODER_DEFAULTS", "DENOISER_DEFAULTS", "config_reference", "deep_merge", "load_config", "load_yaml_with_base"]
+__all__ = ["AE_DEFAULTS", "DECODER_DEFAULTS", "DENOISER_DEFAULTS", "RADAR_ENCODER_DEFAULTS", "config_reference", "deep_merge", "load_config", "load_yaml_with_base"]
 
 _COMMON_DATA = dict(
     source="radarhd",  # radarhd | npz
@@ -111,6 +111,18 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
     validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8),
 )
 
+
+RADAR_ENCODER_DEFAULTS: dict[str, Any] = dict(
+    run_dir="runs/radar_encoder",
+    seed=0,
+    data=dict(_COMMON_DATA),
+    teacher=dict(path="models/radarsfd-cpu-s-fastdec"),  # pipeline dir: its vae encoder is distilled, the rest stays frozen
+    # init: levels (the teacher encoder's levels after the first, stem random) | random
+    model=dict(preset="unshuffle2_lite", init="levels", overrides={}),
+    training=dict(_COMMON_TRAINING, batch_size=16, lr=3e-4, warmup_steps=100, ema_decay=0.0, autocast="none",
+                  latent_weight=1.0, predicted_latent_weight=1.0),
+    validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8),
+)
 
 def deep_merge(base: dict[str, Any], over: dict[str, Any], where: str = "", strict: bool = True) -> dict[str, Any]:
     """``over`` on top of ``base`` (recursive for dicts). With ``strict``, keys absent in base are errors."""

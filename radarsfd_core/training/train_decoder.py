@@ -44,7 +44,8 @@ from radarsfd_core.training.decoder_latents import DecoderLatents, build_decoder
 from radarsfd_core.training.trainer import Trainer
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
-__all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder"]
+__all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "assemble_with_component",
+           "train_decoder"]
 
 
 class DistillationLatents(Dataset):
@@ -256,25 +257,40 @@ def assemble_model_dir(teacher_dir: str | Path, decoder_dir: str | Path, out_dir
     the ONNX graphs are written (and self-tested) by :func:`export_graphs`. The teacher directory is
     only read.
     """
-    teacher_dir, decoder_dir, out_dir = Path(teacher_dir), Path(decoder_dir), Path(out_dir)
+    decoder = PixelShuffleDecoder.from_pretrained(str(decoder_dir), use_safetensors=True, local_files_only=True)
+    return assemble_with_component(teacher_dir, "decoder", decoder, Path(decoder_dir), out_dir, point_threshold,
+                                   info, export)
+
+
+#: the components a teacher directory may carry over into an assembled one
+_TEACHER_COMPONENTS = ("vae", "unet", "scheduler", "cond_encoder", "decoder", "radar_encoder")
+
+
+def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Module, source_dir: Path,
+                            out_dir: str | Path, point_threshold: float | None = None,
+                            info: dict[str, Any] | None = None, export: bool = True) -> Path:
+    """``out_dir`` = the teacher directory's components with component ``name`` (``decoder``,
+    ``radar_encoder``) set to ``module``: the one home of assembling a distilled part into a model
+    directory. Provenance goes to ``pipeline_config.json`` ``info[name]``; the result must load, and
+    with ``export`` its ONNX graphs are written and self-tested. On failure nothing is left behind."""
+    teacher_dir, out_dir = Path(teacher_dir), Path(out_dir)
     if out_dir.resolve() == teacher_dir.resolve():
         raise ConfigError(f"assemble: the output {out_dir} is the teacher directory; choose another")
     if out_dir.exists():
         raise ConfigError(f"assemble: {out_dir} exists; remove it first")
-    decoder = PixelShuffleDecoder.from_pretrained(str(decoder_dir), use_safetensors=True, local_files_only=True)
     config = load_pipeline_config(teacher_dir)
     out_dir.mkdir(parents=True)
     try:
-        for comp in ("vae", "unet", "scheduler", "cond_encoder"):
-            if (teacher_dir / comp).is_dir():
+        for comp in _TEACHER_COMPONENTS:
+            if comp != name and (teacher_dir / comp).is_dir():
                 shutil.copytree(teacher_dir / comp, out_dir / comp)
-        decoder.save_pretrained(str(out_dir / "decoder"), safe_serialization=True)
-        new_info = dict(config.info, decoder=dict(info or {}, source=_reference(decoder_dir),
-                                                  teacher=_reference(teacher_dir)))
+        module.save_pretrained(str(out_dir / name), safe_serialization=True)
+        new_info = dict(config.info, **{name: dict(info or {}, source=_reference(source_dir),
+                                                   teacher=_reference(teacher_dir))})
         config = replace(config, info=new_info,
                          point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
         write_pipeline_config(out_dir, config)
-        RadarSFDPipeline.from_pretrained(out_dir)  # the assembled directory loads (decoder fits the vae)
+        RadarSFDPipeline.from_pretrained(out_dir)  # the assembled directory loads (its parts fit the vae)
         if export:
             from radarsfd_core.model.backends.graphs import export_graphs
 

@@ -10,8 +10,10 @@
     onnx_manifest.json   sha256 of every graph and of the weights / configs they were exported from
 
 A directory with a ``decoder/`` component (a cheaper decoder of the vae's latent) decodes with it in
-``single_step`` and ``decode``; its weights and config are then among the recorded sources, so
-adding, changing or removing it after export makes the graphs stale.
+``single_step`` and ``decode``; one with a ``radar_encoder/`` component (a cheaper radar encoder
+into the vae's latent) encodes the radar with it in ``single_step`` and ``encode``. Their weights
+and configs are then among the recorded sources, so adding, changing or removing either after
+export makes the graphs stale.
 
 The single-step graph is the default path (1 step, any K: the seeded x_T is an input, zeros for
 the deterministic mode). Multi-step sampling runs ``unet_step.onnx`` once per step with the DDIM
@@ -62,8 +64,8 @@ GRAPH_FILES = {
 #: shaped the traced computation); their sha256 is recorded at export and checked at load
 _WEIGHT_FILES = ("vae/diffusion_pytorch_model.safetensors", "unet/diffusion_pytorch_model.safetensors")
 _CONFIG_FILES = ("vae/config.json", "unet/config.json", "scheduler/scheduler_config.json")
-#: the optional decoder component's files (recorded only when the directory has ``decoder/``)
-_DECODER_FILES = ("decoder/diffusion_pytorch_model.safetensors", "decoder/config.json")
+#: the optional components the graphs may hold (their files are recorded only when the directory has them)
+_OPTIONAL_COMPONENTS = ("decoder", "radar_encoder")
 #: pipeline_config.json fields the graphs bake in (the point threshold, steps and K do not matter)
 _PIPELINE_FIELDS = ("conditioning", "alignment", "prediction_type")
 OPSET = 17
@@ -73,13 +75,19 @@ def graph_sources(model_dir: str | Path) -> dict[str, str]:
     """sha256 of each file the graphs were built from, relative path -> hex (CheckpointError if one is missing)."""
     model_dir = Path(model_dir)
     out = {}
-    optional = _DECODER_FILES if (model_dir / "decoder").exists() else ()
+    optional = tuple(f"{comp}/{name}" for comp in _present_components(model_dir)
+                     for name in ("diffusion_pytorch_model.safetensors", "config.json"))
     for rel in _WEIGHT_FILES + _CONFIG_FILES + optional:
         path = model_dir / rel
         if not path.is_file():
             raise CheckpointError(f"onnx graphs: {model_dir} has no {rel}")
         out[rel] = file_sha256(path)
     return out
+
+
+def _present_components(model_dir: Path) -> tuple[str, ...]:
+    """The optional components (``decoder``, ``radar_encoder``) a model directory has."""
+    return tuple(comp for comp in _OPTIONAL_COMPONENTS if (model_dir / comp).exists())
 
 
 @dataclass(frozen=True)
@@ -136,7 +144,7 @@ def verify_graphs(model_dir: str | Path, pipeline_config: Any | None = None) -> 
     for rel, digest in current.items():
         if rel not in recorded:
             raise CheckpointError(
-                f"onnx graphs: stale, {rel} was added after the graphs were exported (they decode without it); "
+                f"onnx graphs: stale, {rel} was added after the graphs were exported (they were built without it); "
                 f"re-run `radarsfd export {model_dir}`"
             )
         if recorded.get(rel) != digest:
@@ -172,7 +180,7 @@ def _point_initializers_at_weights(model: Any, model_dir: Path) -> None:
     """Replace every initializer ``<component>.<key>`` by external data inside that component's safetensors."""
     from onnx import TensorProto
 
-    comps = ("vae", "unet", "decoder") if (model_dir / "decoder").exists() else ("vae", "unet")
+    comps = ("vae", "unet") + _present_components(model_dir)
     index = {comp: _safetensors_index(model_dir / comp / "diffusion_pytorch_model.safetensors") for comp in comps}
     for init in model.graph.initializer:
         comp, _, key = init.name.partition(".")
@@ -200,7 +208,8 @@ def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str
     """The four traced modules with example inputs, names and dynamic axes.
 
     Each wrapper holds the pipeline's components under their directory names (``vae``, ``unet``,
-    ``decoder``), so a traced initializer ``<component>.<key>`` names its safetensors tensor."""
+    ``decoder``, ``radar_encoder``), so a traced initializer ``<component>.<key>`` names its
+    safetensors tensor."""
     import torch
 
     from radarsfd_core.model.models.conditioning import decode_latent, denoise, radar_latent
@@ -213,10 +222,10 @@ def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str
     class Encode(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.vae = pipe.vae
+            self.vae, self.radar_encoder = pipe.vae, pipe.radar_encoder  # radar_encoder None: the vae's own
 
         def forward(self, radar):
-            return radar_latent(self.vae, radar, cfg.alignment, hw)
+            return radar_latent(self.vae, radar, cfg.alignment, hw, self.radar_encoder)
 
     class UNetStep(torch.nn.Module):
         def __init__(self):
@@ -238,10 +247,11 @@ def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str
         def __init__(self):
             super().__init__()
             self.vae, self.unet, self.decoder = pipe.vae, pipe.unet, pipe.decoder
+            self.radar_encoder = pipe.radar_encoder
 
         def forward(self, radar, noise):  # noise [B,K,4,h,w]
             b, k = noise.shape[0], noise.shape[1]
-            rz = radar_latent(self.vae, radar, cfg.alignment, hw)  # [B,4,h,w]
+            rz = radar_latent(self.vae, radar, cfg.alignment, hw, self.radar_encoder)  # [B,4,h,w]
             rz = rz[:, None].expand(-1, k, -1, -1, -1).reshape(-1, 4, *hw)  # = repeat_interleave(k, 0)
             x = noise.reshape(-1, 4, *hw)
             out = denoise(self.unet, x, t_single.reshape(1), rz, None)
@@ -337,6 +347,7 @@ def export_graphs(model_dir: str | Path, tolerance: float = 1e-4) -> Path:
         "single_step_timestep": t_single,
         "pipeline": {k: getattr(pipe.config, k) for k in _PIPELINE_FIELDS},
         "decoder": "decoder" if pipe.decoder is not None else "vae",
+        "radar_encoder": "radar_encoder" if pipe.radar_encoder is not None else "vae",
         "sources": sources,
         "graphs": entries,
     }

@@ -31,9 +31,14 @@ Alignment = Literal["resize_bev", "resize_latent"]
 LIDAR_HW = (256, 512)
 
 
-def encode_latent(vae: AutoencoderTiny, bev: torch.Tensor) -> torch.Tensor:
-    """BEV ``[B,1,H,W]`` 0..1 -> scaled latent ``[B,4,H/8,W/8]``."""
-    return encode_bev(vae, bev) * vae.config.scaling_factor
+def encode_latent(vae: AutoencoderTiny, bev: torch.Tensor, encoder: torch.nn.Module | None = None) -> torch.Tensor:
+    """BEV ``[B,1,H,W]`` 0..1 -> scaled latent ``[B,4,H/8,W/8]``.
+
+    ``encoder``: a model with ``AutoencoderTiny.encode``'s contract (a pipeline's ``radar_encoder``
+    component, :class:`~radarsfd_core.model.models.pixel_unshuffle_encoder.PixelUnshuffleEncoder`)
+    that encodes in place of the vae's own encoder; the latent scaling stays the vae's.
+    """
+    return encode_bev(vae if encoder is None else encoder, bev) * vae.config.scaling_factor
 
 
 def decode_latent(vae: AutoencoderTiny, latents: torch.Tensor, decoder: torch.nn.Module | None = None) -> torch.Tensor:
@@ -47,13 +52,17 @@ def decode_latent(vae: AutoencoderTiny, latents: torch.Tensor, decoder: torch.nn
 
 
 def radar_latent(vae: AutoencoderTiny, radar_bev: torch.Tensor, alignment: Alignment,
-                 out_hw: tuple[int, int] = (LIDAR_HW[0] // 8, LIDAR_HW[1] // 8)) -> torch.Tensor:
-    """Radar BEV ``[B,1,256,64]`` -> scaled radar latent aligned with the lidar latent ``[B,4,32,64]``."""
+                 out_hw: tuple[int, int] = (LIDAR_HW[0] // 8, LIDAR_HW[1] // 8),
+                 encoder: torch.nn.Module | None = None) -> torch.Tensor:
+    """Radar BEV ``[B,1,256,64]`` -> scaled radar latent aligned with the lidar latent ``[B,4,32,64]``.
+
+    ``encoder``: the pipeline's ``radar_encoder`` component when it has one (see :func:`encode_latent`).
+    """
     if alignment == "resize_bev":
         bev = F.interpolate(radar_bev, size=(out_hw[0] * 8, out_hw[1] * 8), mode="bilinear", align_corners=True)
-        return encode_latent(vae, bev)  # [B,4,32,64]
+        return encode_latent(vae, bev, encoder)  # [B,4,32,64]
     if alignment == "resize_latent":
-        z = encode_latent(vae, radar_bev)  # [B,4,32,8]
+        z = encode_latent(vae, radar_bev, encoder)  # [B,4,32,8]
         return F.interpolate(z, size=out_hw, mode="bilinear", align_corners=False)  # [B,4,32,64]
     raise ConfigError(f"alignment: expected one of {ALIGNMENTS}, got {alignment!r}")
 

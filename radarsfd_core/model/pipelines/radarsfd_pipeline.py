@@ -9,6 +9,8 @@ Directory layout written by :meth:`RadarSFDPipeline.save_pretrained` (the analog
     DIR/cond_encoder/              RadarTokenEncoder      (only for conditioning 'cross_attn')
     DIR/decoder/                   PixelShuffleDecoder    (optional: a cheaper decoder of the vae's latent,
                                                            used in place of the vae's own; see pixel_shuffle_decoder)
+    DIR/radar_encoder/             PixelUnshuffleEncoder  (optional: a cheaper encoder of the radar BEV into the
+                                                           vae's latent; see pixel_unshuffle_encoder)
     DIR/scheduler/                 DDIMScheduler          (scheduler_config.json)
 
 The settings (:class:`PipelineConfig`) and the helpers every backend shares live in
@@ -17,7 +19,8 @@ The settings (:class:`PipelineConfig`) and the helpers every backend shares live
 Procedure of :meth:`__call__` (Marigold's, with Garcia et al.'s single-step fix):
 
 1. check and normalise the radar BEV to ``[B,1,256,64]`` float 0..1;
-2. encode the condition: radar latent ``[B,4,32,64]`` (concat) or radar tokens (cross_attn);
+2. encode the condition: radar latent ``[B,4,32,64]`` (concat; the ``radar_encoder`` component when
+   the directory has one, else the vae's encoder) or radar tokens (cross_attn);
 3. replicate for the ensemble: ``[B*K,...]``;
 4. initial latent x_T: gaussian from the seeded generator, or zeros (``init_noise: zero``, for a
    single sample only: an ensemble of zero-started deterministic samples would be K copies of one,
@@ -45,6 +48,7 @@ from radarsfd_core.model.models.conditioning import decode_latent, denoise, rada
 from radarsfd_core.model.models.cond_encoder import RadarTokenEncoder
 from radarsfd_core.model.models._loading import load_diffusers_dir
 from radarsfd_core.model.models.pixel_shuffle_decoder import PixelShuffleDecoder, check_decoder_fits
+from radarsfd_core.model.models.pixel_unshuffle_encoder import PixelUnshuffleEncoder, check_radar_encoder_fits
 from radarsfd_core.model.pipelines.pipeline_config import (  # noqa: F401  (re-exported)
     LIDAR_SHAPE,
     PIPELINE_CONFIG_NAME,
@@ -99,6 +103,8 @@ class RadarSFDPipeline:
         channels_last: NHWC memory format (faster convolutions on CPU).
         decoder: optional :class:`PixelShuffleDecoder` that decodes the vae's latent in place of the
             vae's own decoder (the vae still encodes).
+        radar_encoder: optional :class:`PixelUnshuffleEncoder` that encodes the radar BEV in place of
+            the vae's encoder (concat conditioning; the lidar latent stays the vae's).
     """
 
     def __init__(
@@ -112,6 +118,7 @@ class RadarSFDPipeline:
         dtype: Literal["float32", "bfloat16"] | torch.dtype = "float32",
         channels_last: bool = True,
         decoder: PixelShuffleDecoder | None = None,
+        radar_encoder: PixelUnshuffleEncoder | None = None,
     ):
         self.config = config.validate()
         if config.conditioning == "cross_attn" and cond_encoder is None:
@@ -129,6 +136,11 @@ class RadarSFDPipeline:
         if decoder is not None:
             check_decoder_fits(decoder, vae)
         self.decoder = decoder
+        if radar_encoder is not None:
+            if config.conditioning != "concat":
+                raise ConfigError("radar_encoder: only concat conditioning encodes the radar into the vae's latent")
+            check_radar_encoder_fits(radar_encoder, vae)
+        self.radar_encoder = radar_encoder
         self.channels_last = channels_last
         self.to(device, dtype)
 
@@ -140,6 +152,8 @@ class RadarSFDPipeline:
             comps["cond_encoder"] = self.cond_encoder
         if self.decoder is not None:
             comps["decoder"] = self.decoder
+        if self.radar_encoder is not None:
+            comps["radar_encoder"] = self.radar_encoder
         return comps
 
     def to(self, device: str | torch.device | None = None,
@@ -178,9 +192,12 @@ class RadarSFDPipeline:
         decoder = None
         if (path / "decoder").exists():
             decoder = load_diffusers_dir(PixelShuffleDecoder, path / "decoder", "decoder")
+        radar_encoder = None
+        if (path / "radar_encoder").exists():
+            radar_encoder = load_diffusers_dir(PixelUnshuffleEncoder, path / "radar_encoder", "radar_encoder")
         scheduler = load_scheduler(path, config)
         return cls(vae, unet, scheduler, config, cond, device=device, dtype=dtype, channels_last=channels_last,
-                   decoder=decoder)
+                   decoder=decoder, radar_encoder=radar_encoder)
 
     def save_pretrained(self, path: str | Path) -> Path:
         """Write the pipeline directory (safetensors weights, JSON configs)."""
@@ -277,7 +294,7 @@ class RadarSFDPipeline:
             # 2. condition
             radar_z, tokens = None, None
             if cfg.conditioning == "concat":
-                radar_z = radar_latent(self.vae, radar, cfg.alignment, hw).float()  # [B,4,32,64]
+                radar_z = radar_latent(self.vae, radar, cfg.alignment, hw, self.radar_encoder).float()  # [B,4,32,64]
                 radar_z = radar_z.repeat_interleave(k, dim=0)  # 3. [B*K,4,32,64]
             else:
                 tokens = self.cond_encoder(radar).float().repeat_interleave(k, dim=0)  # [B*K,N,D]

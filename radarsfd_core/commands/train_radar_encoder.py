@@ -1,0 +1,45 @@
+"""``radarsfd train-radar-encoder``: distil a cheaper radar encoder against a model's frozen vae encoder.
+
+    radarsfd train-radar-encoder --config config/train_radar_encoder_cpu.yaml [--resume]   # -> RUN_DIR/best
+    radarsfd train-radar-encoder --config config/train_radar_encoder_cpu.yaml --assemble models/NEW [--threshold T]
+
+The teacher (``teacher.path``) stays frozen: its vae encoder's radar latent and its U-Net's
+single-step output on it are the targets. ``--assemble DIR`` writes a model directory from the
+teacher and ``RUN_DIR/best`` (the new ``radar_encoder/`` component, the best validation threshold
+unless ``--threshold`` is given) and exports its ONNX graphs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+
+from radarsfd_core.commands.train import overrides_from
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", required=True, help="radar-encoder distillation YAML (may inherit a base: file)")
+    parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoints/latest")
+    parser.add_argument("--assemble", metavar="DIR", default=None,
+                        help="instead of training: write model directory DIR = teacher + RUN_DIR/best encoder, exported")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="with --assemble: point threshold (default: RUN_DIR/best's validation threshold)")
+    parser.add_argument("--max-steps", type=int, default=None, help="override training.max_steps")
+    parser.add_argument("--max-minutes", type=float, default=None, help="override training.max_minutes")
+    parser.add_argument("--run-dir", default=None, help="override run_dir")
+    parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from radarsfd_core.training.train_radar_encoder import assemble_from_run, train_radar_encoder
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.assemble:
+        out = assemble_from_run(args.config, args.assemble, args.threshold, overrides=overrides_from(args))
+        print(json.dumps({"model_dir": str(out)}))
+        return 0
+    summary = train_radar_encoder(args.config, resume=args.resume, progress=not args.no_progress,
+                                  overrides=overrides_from(args))
+    print(json.dumps(summary, indent=2, default=str))
+    return 0

@@ -1,0 +1,211 @@
+"""Distil a cheaper radar encoder (:class:`PixelUnshuffleEncoder`) against a model's frozen vae encoder.
+
+The teacher is a pipeline directory (``teacher.path``, concat conditioning, deterministic single
+step): its vae, U-Net, scheduler and decoder stay frozen. Only the *radar* path changes, so the
+student learns, on the training radar BEVs (no cache: the teacher's encoder is cheap to run), to
+reproduce two things of the teacher's:
+
+- the radar latent ``z = E(radar)`` ``[B,4,32,8]`` (before alignment), and
+- the single-step latent the U-Net predicts from it, ``x0(z)`` ``[B,4,32,64]`` (what inference decodes):
+
+    L = w_latent * MSE(S(radar), E(radar)) + w_pred * MSE(x0(S(radar)), x0(E(radar)))
+
+The second term is what validation scores: the U-Net is frozen but differentiable, so the student is
+pushed towards the radar-latent errors the U-Net does not care about. Validation runs the teacher
+pipeline with the student as its ``radar_encoder`` (1 step, K = 1, seed 0) on the validation frames
+and scores it with the RadarHD protocol and a threshold sweep; the teacher is scored once on the
+same frames (``RUN_DIR/teacher_val.json``). ``RUN_DIR/best/`` is the best student by validation CD;
+:func:`assemble_from_run` turns teacher + student into a model directory with ``radar_encoder/``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import Dataset
+
+from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.models.conditioning import denoise, encode_latent
+from radarsfd_core.model.models.pixel_unshuffle_encoder import (
+    ENCODER_PRESETS, PixelUnshuffleEncoder, build_radar_encoder, check_radar_encoder_fits,
+)
+from radarsfd_core.model.pipelines.pipeline_config import LIDAR_SHAPE
+from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
+from radarsfd_core.training.config import RADAR_ENCODER_DEFAULTS, config_reference
+from radarsfd_core.training.data import PairSource, make_sources
+from radarsfd_core.training.train_decoder import assemble_with_component
+from radarsfd_core.training.trainer import Trainer
+from radarsfd_core.training.validation import ValResult, validate
+
+__all__ = ["RadarBevs", "RadarEncoderTrainer", "assemble_from_run", "train_radar_encoder"]
+
+_LATENT_HW = (LIDAR_SHAPE[0] // 8, LIDAR_SHAPE[1] // 8)
+
+
+class RadarBevs(Dataset):
+    """The radar BEVs of a pair source as ``[1,256,64]`` float 0..1 (the lidar is not needed)."""
+
+    def __init__(self, source: PairSource):
+        self.source = source
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        radar = self.source.load(i)[0]
+        return {"radar": torch.from_numpy(radar.astype(np.float32) / 255.0)[None], "index": torch.tensor(i)}
+
+
+class RadarEncoderTrainer(Trainer):
+    """A :class:`PixelUnshuffleEncoder` distilled from a pipeline's frozen radar path on :class:`Trainer`."""
+
+    defaults = RADAR_ENCODER_DEFAULTS
+    progress_label = "radar encoder"
+    progress_fields = ("loss", "mse_latent", "mse_pred")
+
+    def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
+                 overrides: dict[str, Any] | None = None):
+        super().__init__(config_path, resume, progress, overrides)
+        if self.settings["autocast"] != "none":
+            raise ConfigError("training.autocast: radar-encoder distillation runs in float32 (set 'none')")
+        self.teacher_dir = Path(self.config["teacher"]["path"])
+        self.teacher = RadarSFDPipeline.from_pretrained(self.teacher_dir, device=self.device, dtype="float32",
+                                                        channels_last=self.settings["channels_last"])
+        cfg = self.teacher.config
+        if cfg.conditioning != "concat" or cfg.alignment != "resize_latent":
+            raise ConfigError(f"teacher {self.teacher_dir}: radar-encoder distillation needs concat conditioning with "
+                              f"resize_latent alignment, got {cfg.conditioning!r} / {cfg.alignment!r}")
+        if cfg.mode == "diffusion" and cfg.init_noise != "zero":
+            raise ConfigError(f"teacher {self.teacher_dir}: init_noise {cfg.init_noise!r}; the distilled single step "
+                              f"starts from x_T = 0 (init_noise 'zero')")
+        self.teacher.scheduler.set_timesteps(1)
+        self.t_single = self.teacher.scheduler.timesteps[0]
+        self.train_pairs, self.val_pairs = make_sources(self.config["data"])
+
+    def prepare(self) -> bool:
+        teacher_file = self.run_dir / "teacher_val.json"
+        if not teacher_file.is_file():
+            result = self._score(self.teacher)
+            teacher_file.write_text(json.dumps(dict(result, teacher=str(self.teacher_dir)), indent=2))
+        self.teacher_val = {k: v for k, v in json.loads(teacher_file.read_text()).items() if k != "per_threshold"}
+        return True
+
+    def build_dataset(self) -> Dataset:
+        return RadarBevs(self.train_pairs)
+
+    # -- model ---------------------------------------------------------------------------------
+    def build_model(self) -> tuple[dict[str, nn.Module], nn.Module]:
+        mcfg = self.config["model"]
+        if mcfg["preset"] not in ENCODER_PRESETS:
+            raise ConfigError(f"model.preset: expected one of {sorted(ENCODER_PRESETS)}, got {mcfg['preset']!r}")
+        if mcfg["init"] == "levels":
+            kwargs = dict(ENCODER_PRESETS[mcfg["preset"]], **mcfg["overrides"])
+            student = PixelUnshuffleEncoder.from_tiny_encoder(self.teacher.vae, **kwargs)
+        elif mcfg["init"] == "random":
+            student = build_radar_encoder(mcfg["preset"], **mcfg["overrides"])
+        else:
+            raise ConfigError(f"model.init: expected 'levels' or 'random', got {mcfg['init']!r}")
+        try:
+            check_radar_encoder_fits(student, self.teacher.vae)
+        except CheckpointError as err:
+            raise ConfigError(f"model: {err}") from None
+        student.to(self.device, memory_format=self.memory_format).train()
+        return {"radar_encoder": student}, student
+
+    # -- objective -----------------------------------------------------------------------------
+    def _single_step(self, radar_z_small: torch.Tensor) -> torch.Tensor:
+        """The teacher's deterministic single step from a radar latent ``[B,4,32,8]``: x0 ``[B,4,32,64]``."""
+        rz = torch.nn.functional.interpolate(radar_z_small, size=_LATENT_HW, mode="bilinear", align_corners=False)
+        x = torch.zeros(rz.shape[0], 4, *_LATENT_HW, device=rz.device)
+        out = denoise(self.teacher.unet, x.contiguous(memory_format=self.memory_format), self.t_single,
+                      rz.contiguous(memory_format=self.memory_format), None)
+        return self.teacher.scheduler.step(out, self.t_single, x, eta=0.0).pred_original_sample
+
+    def training_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator):
+        s = self.settings
+        radar = batch["radar"].to(self.device).contiguous(memory_format=self.memory_format)
+        with torch.no_grad():
+            target_z = encode_latent(self.teacher.vae, radar)  # [B,4,32,8]
+            target_x0 = self._single_step(target_z) if float(s["predicted_latent_weight"]) > 0 else None
+        z = encode_latent(self.teacher.vae, radar, self.model)
+        terms: dict[str, float] = {}
+        loss = torch.zeros((), device=self.device)
+        if float(s["latent_weight"]) > 0:
+            mse = (z - target_z).square().mean()
+            loss = loss + float(s["latent_weight"]) * mse
+            terms["mse_latent"] = float(mse.detach())
+        if target_x0 is not None:
+            mse = (self._single_step(z) - target_x0).square().mean()
+            loss = loss + float(s["predicted_latent_weight"]) * mse
+            terms["mse_pred"] = float(mse.detach())
+        if not terms:
+            raise ConfigError("training: latent_weight and predicted_latent_weight are both 0; nothing to learn")
+        # log.csv has one fixed header: its ``latent_mse`` column holds the radar-latent term
+        return loss, dict(terms, loss=float(loss.detach()), latent_mse=terms.get("mse_latent", float("nan")))
+
+    # -- validation ----------------------------------------------------------------------------
+    def _pipeline_with(self, encoder: nn.Module | None) -> RadarSFDPipeline:
+        t = self.teacher
+        return RadarSFDPipeline(t.vae, t.unet, t.scheduler, t.config, t.cond_encoder, device=self.device,
+                                dtype="float32", channels_last=t.channels_last, decoder=t.decoder,
+                                radar_encoder=encoder)
+
+    @torch.no_grad()
+    def _score(self, pipe: RadarSFDPipeline) -> ValResult:
+        vcfg = self.config["validation"]
+        return validate(lambda radar: pipe(radar, steps=1, samples=1, seed=0).bev, self.val_pairs,
+                        vcfg["thresholds"], int(vcfg["batch_size"]))
+
+    def run_validation(self) -> tuple[ValResult, nn.Module]:
+        student = self.ema_copies()["radar_encoder"]
+        result = self._score(self._pipeline_with(student))
+        for module in (self.teacher.vae, self.teacher.unet):
+            module.eval()
+        return result, student
+
+    def save_best(self, encoder: nn.Module, result: ValResult) -> None:
+        best = self.run_dir / "best"
+        encoder.save_pretrained(str(best), safe_serialization=True)
+        (best / "val_scores.json").write_text(json.dumps(dict(result, step=self.step, teacher=self.teacher_val),
+                                                         indent=2))
+
+    def save_final(self) -> None:
+        self.ema_copies()["radar_encoder"].save_pretrained(str(self.run_dir / "final"), safe_serialization=True)
+        self.summary.update(final=str(self.run_dir / "final"), teacher_val=self.teacher_val)
+        best_scores = self.run_dir / "best" / "val_scores.json"
+        if best_scores.is_file():
+            self.summary["best_val"] = {k: v for k, v in json.loads(best_scores.read_text()).items()
+                                        if k != "per_threshold"}
+
+
+def train_radar_encoder(config_path: str | Path, resume: bool = False, progress: bool = True,
+                        overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run (or resume) radar-encoder distillation; returns a summary dict (best validation scores, paths)."""
+    return RadarEncoderTrainer(config_path, resume, progress, overrides).run()
+
+
+def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: float | None = None,
+                      overrides: dict[str, Any] | None = None, export: bool = True) -> Path:
+    """A model directory = the config's teacher + ``RUN_DIR/best`` as ``radar_encoder/`` (the best
+    validation threshold unless ``threshold`` is given), its ONNX graphs exported."""
+    from radarsfd_core.training.config import deep_merge, load_config
+
+    config = load_config(config_path, RADAR_ENCODER_DEFAULTS)
+    config = deep_merge(config, overrides) if overrides else config
+    best = Path(config["run_dir"]) / "best"
+    scores_file = best / "val_scores.json"
+    if not scores_file.is_file():
+        raise CheckpointError(f"assemble: {best} has no val_scores.json "
+                              f"(train first: radarsfd train-radar-encoder --config {config_path})")
+    scores = json.loads(scores_file.read_text())
+    info = dict(config=config_reference(config_path), step=scores.get("step"),
+                val={k: scores[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold", "n_frames")},
+                teacher_val=scores.get("teacher"))
+    encoder = PixelUnshuffleEncoder.from_pretrained(str(best), use_safetensors=True, local_files_only=True)
+    return assemble_with_component(config["teacher"]["path"], "radar_encoder", encoder, best, out_dir,
+                                   scores["threshold"] if threshold is None else threshold, info, export)

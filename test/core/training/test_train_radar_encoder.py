@@ -1,0 +1,108 @@
+"""Radar-encoder distillation on a tiny teacher: the training target is inference's single step,
+training and resume, the best encoder, and a model directory assembled from it (radar_encoder
+component next to the teacher's decoder, exported graphs equal to torch)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.backends import load_backend
+from radarsfd_core.model.backends.graphs import verify_graphs
+from radarsfd_core.model.models.conditioning import encode_latent
+from radarsfd_core.model.models.pixel_shuffle_decoder import build_decoder
+from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
+from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
+from radarsfd_core.training.train_radar_encoder import RadarEncoderTrainer, assemble_from_run, train_radar_encoder
+
+REPO = Path(__file__).resolve().parents[3]
+CONFIG = REPO / "config" / "train_radar_encoder_cpu.yaml"
+
+
+@pytest.fixture(scope="module")
+def teacher_dir(tmp_path_factory) -> Path:
+    """A tiny single-step teacher with a decoder component (as the shipped default has)."""
+    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero")
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(5)
+        decoder = build_decoder("tiny")
+    with torch.no_grad():
+        decoder.layers[-2].bias.fill_(0.3)  # a mid-range BEV, so thresholds pick points
+    pipe = RadarSFDPipeline(pipe.vae, pipe.unet, pipe.scheduler, pipe.config, decoder=decoder)
+    return pipe.save_pretrained(tmp_path_factory.mktemp("teacher") / "teacher")
+
+
+def _overrides(tmp_path: Path, pairs: Path, teacher: Path, **training) -> dict:
+    return {
+        "run_dir": str(tmp_path / "run"),
+        "teacher": {"path": str(teacher)},
+        "data": {"source": "npz", "npz_dir": str(pairs), "every": 1, "val_every": 1, "max_val_frames": 2,
+                 "mirror": False},
+        "model": {"preset": "tiny", "init": "levels"},
+        "training": dict(dict(batch_size=2, max_steps=3, warmup_steps=1, val_every_steps=2, checkpoint_every_steps=2,
+                              log_every=1, threads=1, max_minutes=None), **training),
+        "validation": {"thresholds": [0.3, 0.5], "batch_size": 2},
+    }
+
+
+def test_the_training_target_is_inferences_single_step(tmp_path, make_npz_pairs, teacher_dir):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    trainer = RadarEncoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, teacher_dir))
+    radar = np.random.default_rng(0).integers(0, 256, (2, 256, 64), dtype=np.uint8)
+    x = torch.from_numpy(radar.astype(np.float32) / 255)[:, None]
+    with torch.no_grad():
+        target = trainer._single_step(encode_latent(trainer.teacher.vae, x))
+    inferred, _, _, _ = trainer.teacher.predict_latents(radar, steps=1, samples=1, seed=0)
+    torch.testing.assert_close(target, inferred, rtol=0, atol=1e-6)
+
+
+def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=3, n=2)
+    over = _overrides(tmp_path, pairs, teacher_dir)
+    first = train_radar_encoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
+    assert first["step"] == 2
+    resumed = train_radar_encoder(CONFIG, resume=True, progress=False, overrides=over)
+    assert resumed["step"] == 3 and resumed["resumed_from"].endswith("step_0000002")
+    run = tmp_path / "run"
+    teacher_val = json.loads((run / "teacher_val.json").read_text())
+    best = json.loads((run / "best" / "val_scores.json").read_text())
+    assert best["n_frames"] == teacher_val["n_frames"] == 2 and best["teacher"]["cd_mean"] == teacher_val["cd_mean"]
+    log = (run / "log.csv").read_text()
+    assert ",val," in log and ",train," in log
+
+    out = assemble_from_run(CONFIG, tmp_path / "fastenc", overrides=over)
+    assert (out / "radar_encoder").is_dir() and (out / "decoder").is_dir()  # the teacher's decoder came along
+    verify_graphs(out)
+    cfg = json.loads((out / "pipeline_config.json").read_text())
+    assert cfg["point_threshold"] == best["threshold"]
+    assert cfg["info"]["radar_encoder"]["val"]["cd_mean"] == best["cd_mean"]
+    radar = np.random.default_rng(0).integers(0, 256, (1, 256, 64), dtype=np.uint8)
+    torch_backend = load_backend(out, "torch", precision="float32")
+    assert torch_backend.pipeline.radar_encoder is not None
+    ref = torch_backend(radar)
+    got = load_backend(out, "onnxruntime")(radar)
+    assert np.abs(ref.bev - got.bev).max() < 1e-4
+    with pytest.raises(ConfigError, match="exists"):
+        assemble_from_run(CONFIG, out, overrides=over)
+
+
+def test_assemble_without_a_trained_encoder_is_a_clear_error(tmp_path, make_npz_pairs, teacher_dir):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    with pytest.raises(CheckpointError, match="train first"):
+        assemble_from_run(CONFIG, tmp_path / "out", overrides=_overrides(tmp_path, pairs, teacher_dir))
+
+
+def test_teachers_it_cannot_distil_are_named(tmp_path, make_npz_pairs):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    gaussian = make_tiny_pipeline(seed=1, prediction_type="sample", init_noise="gaussian")
+    path = gaussian.save_pretrained(tmp_path / "gaussian")
+    with pytest.raises(ConfigError, match="init_noise"):
+        RadarEncoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, path))
+    cross = make_tiny_pipeline(seed=1, conditioning="cross_attn").save_pretrained(tmp_path / "cross")
+    with pytest.raises(ConfigError, match="concat conditioning"):
+        RadarEncoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, cross))
