@@ -66,13 +66,14 @@ def bench_config(pipe, radar: np.ndarray, steps: int, k: int, warmup: int, repea
     x_in = x_in.contiguous(memory_format=fmt)
     res["check_inputs"] = _time(lambda: pipe.check_inputs(radar), warmup, repeats)
     with pipe._autocast():
-        res["encode_radar"] = _time(lambda: radar_latent(pipe.vae, x_in, cfg.alignment), warmup, repeats)
-        rz = radar_latent(pipe.vae, x_in, cfg.alignment).float().repeat_interleave(k, 0)
+        res["encode_radar"] = _time(lambda: radar_latent(pipe.vae, x_in, cfg.alignment, encoder=pipe.radar_encoder),
+                                    warmup, repeats)
+        rz = radar_latent(pipe.vae, x_in, cfg.alignment, encoder=pipe.radar_encoder).float().repeat_interleave(k, 0)
         x = torch.randn(k, 4, 32, 64).contiguous(memory_format=fmt)
         t = torch.tensor(999)
         res["unet_step"] = _time(lambda: denoise(pipe.unet, x, t, rz, None), warmup, repeats)
         res["denoise_total"] = res["unet_step"] * steps
-        res["decode"] = _time(lambda: decode_latent(pipe.vae, x), warmup, repeats)
+        res["decode"] = _time(lambda: decode_latent(pipe.vae, x, pipe.decoder), warmup, repeats)
     bev = pipe(radar, steps=steps, samples=k, seed=0).bev
     res["points"] = _time(lambda: pipe.points(bev), warmup, repeats)
 

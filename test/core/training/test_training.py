@@ -43,9 +43,10 @@ def test_base_inheritance_and_unknown_keys(tmp_path):
 
 @pytest.mark.parametrize("name", sorted(p.name for p in CONFIG.glob("train_*.yaml")))
 def test_every_shipped_config_loads(name):
-    from radarsfd_core.training.config import AE_DEFAULTS, DECODER_DEFAULTS
+    from radarsfd_core.training.config import AE_DEFAULTS, DECODER_DEFAULTS, RADAR_ENCODER_DEFAULTS
 
-    defaults = AE_DEFAULTS if "autoencoder" in name else DECODER_DEFAULTS if "decoder" in name else DENOISER_DEFAULTS
+    defaults = (AE_DEFAULTS if "autoencoder" in name else RADAR_ENCODER_DEFAULTS if "radar_encoder" in name
+                else DECODER_DEFAULTS if "decoder" in name else DENOISER_DEFAULTS)
     cfg = load_config(CONFIG / name, defaults)
     assert cfg["run_dir"]
 
