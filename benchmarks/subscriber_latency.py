@@ -9,6 +9,10 @@ docs/ros.md), stamped with the wall clock, at ``--rate`` Hz (below the node's ra
 latest-frame-wins queue never drops) and measures ``arrival - header.stamp`` of every
 ``/radarsfd/points`` message. Compare the median with ``benchmarks/bench_end_to_end.py``'s on the
 same machine. Loopback only, a private ROS_DOMAIN_ID.
+
+The node's own view comes from its last ``/diagnostics`` status: ``latency_ms_p50`` (frame received
+-> outputs published) and the stage medians of its last frame, so the report separates DDS transport
+and message conversion (subscriber latency minus the node's) from the node's processing.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ def main() -> int:
 
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Image, PointCloud2
     from std_msgs.msg import Header
 
@@ -55,6 +60,9 @@ def main() -> int:
     latencies_ms: list[float] = []
     node.create_subscription(PointCloud2, "/radarsfd/points", lambda m: latencies_ms.append(
         (time.time_ns() - (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)) / 1e6), 10)
+    node_view: dict[str, str] = {}
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: node_view.update(
+        {kv.key: kv.value for status in m.status for kv in status.values}), 10)
     cube = point_target_cube(default_radar_config(), [(3.0, 0.3, 800.0), (6.0, -0.4, 500.0)], noise_std=4.0, seed=0)
     msg = image_from_cube(cube, Header(frame_id="radar"))
     try:
@@ -79,6 +87,13 @@ def main() -> int:
         result = {"frames": int(timed.size), "sent": sent, "median_ms": float(np.median(timed)),
                   "p95_ms": float(np.percentile(timed, 95)), "max_ms": float(timed.max()),
                   "load_average_before_after": os.getloadavg(), "node": "densify_node, no parameters"}
+        for _ in range(300):  # the node's next /diagnostics (1 Hz) covers the timed frames
+            rclpy.spin_once(node, timeout_sec=0.01)
+        node_keys = ("latency_ms_p50", "latency_ms_p95", "last_preprocess_ms", "last_inference_ms",
+                     "last_postprocess_ms", "last_total_ms", "last_points")
+        result["node_diagnostics"] = {k: float(node_view[k]) for k in node_keys if k in node_view}
+        if "latency_ms_p50" in node_view:
+            result["transport_and_conversion_ms_median_estimate"] = result["median_ms"] - float(node_view["latency_ms_p50"])
         print(json.dumps(result, indent=2))
         if args.out:
             args.out.write_text(json.dumps(result, indent=2) + "\n")
