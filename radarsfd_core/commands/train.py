@@ -16,14 +16,27 @@ import json
 import logging
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", required=True, help="training YAML (may inherit a base: file)")
+def add_training_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """The flags every training command takes (``what`` names its YAML); :func:`overrides_from` reads them."""
+    parser.add_argument("--config", required=True, help=f"{what} YAML (may inherit a base: file)")
     parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoints/latest")
-    parser.add_argument("--build-cache-only", action="store_true", help="encode the latent cache and exit")
     parser.add_argument("--max-steps", type=int, default=None, help="override training.max_steps")
     parser.add_argument("--max-minutes", type=float, default=None, help="override training.max_minutes")
     parser.add_argument("--run-dir", default=None, help="override run_dir")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+
+
+def add_assemble_arguments(parser: argparse.ArgumentParser, part: str) -> None:
+    """``--assemble DIR`` / ``--threshold`` of the distillation commands (``part``: the distilled component)."""
+    parser.add_argument("--assemble", metavar="DIR", default=None,
+                        help=f"instead of training: write model directory DIR = teacher + RUN_DIR/best {part}, exported")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="with --assemble: point threshold (default: RUN_DIR/best's validation threshold)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_training_arguments(parser, "training")
+    parser.add_argument("--build-cache-only", action="store_true", help="encode the latent cache and exit")
 
 
 def overrides_from(args: argparse.Namespace) -> dict:

@@ -12,16 +12,11 @@ import argparse
 import json
 import logging
 
-from radarsfd_core.commands.train import overrides_from
+from radarsfd_core.commands.train import add_training_arguments, overrides_from
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", required=True, help="autoencoder training YAML (may inherit a base: file)")
-    parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoints/latest")
-    parser.add_argument("--max-steps", type=int, default=None, help="override training.max_steps")
-    parser.add_argument("--max-minutes", type=float, default=None, help="override training.max_minutes")
-    parser.add_argument("--run-dir", default=None, help="override run_dir")
-    parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    add_training_arguments(parser, "autoencoder training")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,21 +16,13 @@ import argparse
 import json
 import logging
 
-from radarsfd_core.commands.train import overrides_from
+from radarsfd_core.commands.train import add_assemble_arguments, add_training_arguments, overrides_from
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", required=True, help="decoder distillation YAML (may inherit a base: file)")
-    parser.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoints/latest")
+    add_training_arguments(parser, "decoder distillation")
     parser.add_argument("--build-cache-only", action="store_true", help="compute the distillation latents and exit")
-    parser.add_argument("--assemble", metavar="DIR", default=None,
-                        help="instead of training: write model directory DIR = teacher + RUN_DIR/best decoder, exported")
-    parser.add_argument("--threshold", type=float, default=None,
-                        help="with --assemble: point threshold (default: RUN_DIR/best's validation threshold)")
-    parser.add_argument("--max-steps", type=int, default=None, help="override training.max_steps")
-    parser.add_argument("--max-minutes", type=float, default=None, help="override training.max_minutes")
-    parser.add_argument("--run-dir", default=None, help="override run_dir")
-    parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    add_assemble_arguments(parser, "decoder")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -22,8 +22,6 @@ turns a teacher directory and a student into a model directory with a ``decoder/
 from __future__ import annotations
 
 import json
-import shutil
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,20 +30,21 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset
 
-from radarsfd_core.errors import CheckpointError, ConfigError, DatasetError
+from radarsfd_core.errors import ConfigError, DatasetError
 from radarsfd_core.model.models.conditioning import decode_latent
 from radarsfd_core.model.models.pixel_shuffle_decoder import (
     DECODER_PRESETS, PixelShuffleDecoder, build_decoder, check_decoder_fits,
 )
-from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline, load_pipeline_config, write_pipeline_config
-from radarsfd_core.training.config import DECODER_DEFAULTS, config_reference
+from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
+from radarsfd_core.training.assemble import assemble_from_run as assemble_run
+from radarsfd_core.training.assemble import assemble_with_component
+from radarsfd_core.training.config import DECODER_DEFAULTS
 from radarsfd_core.training.data import PairSource, lidar_to_target, make_sources
 from radarsfd_core.training.decoder_latents import DecoderLatents, build_decoder_latents
 from radarsfd_core.training.trainer import Trainer
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
-__all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "assemble_with_component",
-           "train_decoder"]
+__all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder"]
 
 
 class DistillationLatents(Dataset):
@@ -226,25 +225,8 @@ def train_decoder(config_path: str | Path, resume: bool = False, progress: bool 
 def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: float | None = None,
                       overrides: dict[str, Any] | None = None) -> Path:
     """:func:`assemble_model_dir` of a config's teacher and ``RUN_DIR/best`` (its validation threshold by default)."""
-    from radarsfd_core.training.config import deep_merge, load_config
-
-    config = load_config(config_path, DECODER_DEFAULTS)
-    config = deep_merge(config, overrides) if overrides else config
-    best = Path(config["run_dir"]) / "best"
-    scores_file = best / "val_scores.json"
-    if not scores_file.is_file():
-        raise CheckpointError(f"assemble: {best} has no val_scores.json (train first: radarsfd train-decoder --config {config_path})")
-    scores = json.loads(scores_file.read_text())
-    info = dict(config=config_reference(config_path), step=scores.get("step"),
-                val={k: scores[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold", "n_frames")},
-                teacher_val=scores.get("teacher"))
-    return assemble_model_dir(config["teacher"]["path"], best, out_dir,
-                              scores["threshold"] if threshold is None else threshold, info)
-
-
-def _reference(path: Path) -> str:
-    """A directory as provenance: as given when relative (``runs/x/best``), else its name (no machine paths)."""
-    return path.as_posix() if not path.is_absolute() else path.name
+    return assemble_run(config_path, DECODER_DEFAULTS, "decoder", PixelShuffleDecoder, "train-decoder", out_dir,
+                        threshold, overrides)
 
 
 def assemble_model_dir(teacher_dir: str | Path, decoder_dir: str | Path, out_dir: str | Path,
@@ -260,42 +242,3 @@ def assemble_model_dir(teacher_dir: str | Path, decoder_dir: str | Path, out_dir
     decoder = PixelShuffleDecoder.from_pretrained(str(decoder_dir), use_safetensors=True, local_files_only=True)
     return assemble_with_component(teacher_dir, "decoder", decoder, Path(decoder_dir), out_dir, point_threshold,
                                    info, export)
-
-
-#: the components a teacher directory may carry over into an assembled one
-_TEACHER_COMPONENTS = ("vae", "unet", "scheduler", "cond_encoder", "decoder", "radar_encoder")
-
-
-def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Module, source_dir: Path,
-                            out_dir: str | Path, point_threshold: float | None = None,
-                            info: dict[str, Any] | None = None, export: bool = True) -> Path:
-    """``out_dir`` = the teacher directory's components with component ``name`` (``decoder``,
-    ``radar_encoder``) set to ``module``: the one home of assembling a distilled part into a model
-    directory. Provenance goes to ``pipeline_config.json`` ``info[name]``; the result must load, and
-    with ``export`` its ONNX graphs are written and self-tested. On failure nothing is left behind."""
-    teacher_dir, out_dir = Path(teacher_dir), Path(out_dir)
-    if out_dir.resolve() == teacher_dir.resolve():
-        raise ConfigError(f"assemble: the output {out_dir} is the teacher directory; choose another")
-    if out_dir.exists():
-        raise ConfigError(f"assemble: {out_dir} exists; remove it first")
-    config = load_pipeline_config(teacher_dir)
-    out_dir.mkdir(parents=True)
-    try:
-        for comp in _TEACHER_COMPONENTS:
-            if comp != name and (teacher_dir / comp).is_dir():
-                shutil.copytree(teacher_dir / comp, out_dir / comp)
-        module.save_pretrained(str(out_dir / name), safe_serialization=True)
-        new_info = dict(config.info, **{name: dict(info or {}, source=_reference(source_dir),
-                                                   teacher=_reference(teacher_dir))})
-        config = replace(config, info=new_info,
-                         point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
-        write_pipeline_config(out_dir, config)
-        RadarSFDPipeline.from_pretrained(out_dir)  # the assembled directory loads (its parts fit the vae)
-        if export:
-            from radarsfd_core.model.backends.graphs import export_graphs
-
-            export_graphs(out_dir)
-    except (CheckpointError, ConfigError):
-        shutil.rmtree(out_dir, ignore_errors=True)
-        raise
-    return out_dir

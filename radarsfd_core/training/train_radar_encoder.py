@@ -30,22 +30,18 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.model.models.conditioning import denoise, encode_latent
+from radarsfd_core.model.models.conditioning import denoise, encode_latent, resize_radar_latent
 from radarsfd_core.model.models.pixel_unshuffle_encoder import (
     ENCODER_PRESETS, PixelUnshuffleEncoder, build_radar_encoder, check_radar_encoder_fits,
 )
-from radarsfd_core.model.pipelines.pipeline_config import LIDAR_SHAPE
 from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
-from radarsfd_core.training.config import RADAR_ENCODER_DEFAULTS, config_reference
+from radarsfd_core.training.assemble import assemble_from_run as assemble_run
+from radarsfd_core.training.config import RADAR_ENCODER_DEFAULTS
 from radarsfd_core.training.data import PairSource, make_sources
-from radarsfd_core.training.train_decoder import assemble_with_component
 from radarsfd_core.training.trainer import Trainer
 from radarsfd_core.training.validation import ValResult, validate
 
 __all__ = ["RadarBevs", "RadarEncoderTrainer", "assemble_from_run", "train_radar_encoder"]
-
-_LATENT_HW = (LIDAR_SHAPE[0] // 8, LIDAR_SHAPE[1] // 8)
-
 
 class RadarBevs(Dataset):
     """The radar BEVs of a pair source as ``[1,256,64]`` float 0..1 (the lidar is not needed)."""
@@ -83,6 +79,8 @@ class RadarEncoderTrainer(Trainer):
         if cfg.mode == "diffusion" and cfg.init_noise != "zero":
             raise ConfigError(f"teacher {self.teacher_dir}: init_noise {cfg.init_noise!r}; the distilled single step "
                               f"starts from x_T = 0 (init_noise 'zero')")
+        if float(self.settings["latent_weight"]) <= 0 and float(self.settings["predicted_latent_weight"]) <= 0:
+            raise ConfigError("training: latent_weight and predicted_latent_weight are both 0; nothing to learn")
         self.teacher.scheduler.set_timesteps(1)
         self.t_single = self.teacher.scheduler.timesteps[0]
         self.train_pairs, self.val_pairs = make_sources(self.config["data"])
@@ -120,8 +118,8 @@ class RadarEncoderTrainer(Trainer):
     # -- objective -----------------------------------------------------------------------------
     def _single_step(self, radar_z_small: torch.Tensor) -> torch.Tensor:
         """The teacher's deterministic single step from a radar latent ``[B,4,32,8]``: x0 ``[B,4,32,64]``."""
-        rz = torch.nn.functional.interpolate(radar_z_small, size=_LATENT_HW, mode="bilinear", align_corners=False)
-        x = torch.zeros(rz.shape[0], 4, *_LATENT_HW, device=rz.device)
+        rz = resize_radar_latent(radar_z_small)
+        x = torch.zeros_like(rz)
         out = denoise(self.teacher.unet, x.contiguous(memory_format=self.memory_format), self.t_single,
                       rz.contiguous(memory_format=self.memory_format), None)
         return self.teacher.scheduler.step(out, self.t_single, x, eta=0.0).pred_original_sample
@@ -143,8 +141,6 @@ class RadarEncoderTrainer(Trainer):
             mse = (self._single_step(z) - target_x0).square().mean()
             loss = loss + float(s["predicted_latent_weight"]) * mse
             terms["mse_pred"] = float(mse.detach())
-        if not terms:
-            raise ConfigError("training: latent_weight and predicted_latent_weight are both 0; nothing to learn")
         # log.csv has one fixed header: its ``latent_mse`` column holds the radar-latent term
         return loss, dict(terms, loss=float(loss.detach()), latent_mse=terms.get("mse_latent", float("nan")))
 
@@ -163,10 +159,7 @@ class RadarEncoderTrainer(Trainer):
 
     def run_validation(self) -> tuple[ValResult, nn.Module]:
         student = self.ema_copies()["radar_encoder"]
-        result = self._score(self._pipeline_with(student))
-        for module in (self.teacher.vae, self.teacher.unet):
-            module.eval()
-        return result, student
+        return self._score(self._pipeline_with(student)), student
 
     def save_best(self, encoder: nn.Module, result: ValResult) -> None:
         best = self.run_dir / "best"
@@ -193,19 +186,5 @@ def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: f
                       overrides: dict[str, Any] | None = None, export: bool = True) -> Path:
     """A model directory = the config's teacher + ``RUN_DIR/best`` as ``radar_encoder/`` (the best
     validation threshold unless ``threshold`` is given), its ONNX graphs exported."""
-    from radarsfd_core.training.config import deep_merge, load_config
-
-    config = load_config(config_path, RADAR_ENCODER_DEFAULTS)
-    config = deep_merge(config, overrides) if overrides else config
-    best = Path(config["run_dir"]) / "best"
-    scores_file = best / "val_scores.json"
-    if not scores_file.is_file():
-        raise CheckpointError(f"assemble: {best} has no val_scores.json "
-                              f"(train first: radarsfd train-radar-encoder --config {config_path})")
-    scores = json.loads(scores_file.read_text())
-    info = dict(config=config_reference(config_path), step=scores.get("step"),
-                val={k: scores[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold", "n_frames")},
-                teacher_val=scores.get("teacher"))
-    encoder = PixelUnshuffleEncoder.from_pretrained(str(best), use_safetensors=True, local_files_only=True)
-    return assemble_with_component(config["teacher"]["path"], "radar_encoder", encoder, best, out_dir,
-                                   scores["threshold"] if threshold is None else threshold, info, export)
+    return assemble_run(config_path, RADAR_ENCODER_DEFAULTS, "radar_encoder", PixelUnshuffleEncoder,
+                        "train-radar-encoder", out_dir, threshold, overrides, export)

@@ -1,12 +1,15 @@
-"""Translate diffusers / safetensors loading failures into :class:`CheckpointError`."""
+"""Translate diffusers / safetensors loading failures into :class:`CheckpointError`; copy weights between layers."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
-from radarsfd_core.errors import CheckpointError
+from radarsfd_core.errors import CheckpointError, ConfigError
+
+if TYPE_CHECKING:
+    from torch import nn
 
 T = TypeVar("T")
 
@@ -71,3 +74,12 @@ def _check_keys(model, path: Path, what: str) -> None:
             f"{what}: weights in {path} do not match config.json: {len(missing)} missing "
             f"(e.g. {missing[:3]}), {len(unexpected)} unexpected (e.g. {unexpected[:3]})"
         )
+
+
+def copy_layer_weights(dst: nn.Module, src: nn.Module, what: str) -> None:
+    """Load ``src``'s weights into ``dst`` (a distilled part started from a vae's layers); a layer that
+    does not fit is a ConfigError naming ``what`` (``"decoder"``, ``"radar encoder"``)."""
+    try:
+        dst.load_state_dict(src.state_dict())
+    except RuntimeError as err:
+        raise ConfigError(f"{what}: layer {type(src).__name__} does not fit {type(dst).__name__}: {err}") from None

@@ -62,9 +62,13 @@ def radar_latent(vae: AutoencoderTiny, radar_bev: torch.Tensor, alignment: Align
         bev = F.interpolate(radar_bev, size=(out_hw[0] * 8, out_hw[1] * 8), mode="bilinear", align_corners=True)
         return encode_latent(vae, bev, encoder)  # [B,4,32,64]
     if alignment == "resize_latent":
-        z = encode_latent(vae, radar_bev, encoder)  # [B,4,32,8]
-        return F.interpolate(z, size=out_hw, mode="bilinear", align_corners=False)  # [B,4,32,64]
+        return resize_radar_latent(encode_latent(vae, radar_bev, encoder), out_hw)  # [B,4,32,8] -> [B,4,32,64]
     raise ConfigError(f"alignment: expected one of {ALIGNMENTS}, got {alignment!r}")
+
+
+def resize_radar_latent(z: torch.Tensor, out_hw: tuple[int, int] = (LIDAR_HW[0] // 8, LIDAR_HW[1] // 8)) -> torch.Tensor:
+    """``resize_latent`` alignment: the radar latent ``[B,4,32,8]`` stretched to the lidar latent's ``[B,4,32,64]``."""
+    return F.interpolate(z, size=out_hw, mode="bilinear", align_corners=False)
 
 
 def denoise(unet: UNet2DConditionModel, noisy: torch.Tensor, t: torch.Tensor, radar_z: torch.Tensor | None,

@@ -29,6 +29,7 @@ from diffusers.models.modeling_utils import ModelMixin
 from torch import nn
 
 from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.models._loading import copy_layer_weights
 
 __all__ = ["DECODER_PRESETS", "PixelShuffleDecoder", "build_decoder", "fold_full_resolution_stage"]
 
@@ -167,10 +168,7 @@ def _copy_levels(new: PixelShuffleDecoder, vae: nn.Module) -> tuple[int, int]:
 
 
 def _copy(dst: nn.Module, src: nn.Module) -> None:
-    try:
-        dst.load_state_dict(src.state_dict())
-    except RuntimeError as err:
-        raise ConfigError(f"decoder: layer {type(src).__name__} does not fit {type(dst).__name__}: {err}") from None
+    copy_layer_weights(dst, src, "decoder")
 
 
 def fold_full_resolution_stage(w_mid: torch.Tensor, w_out: torch.Tensor,

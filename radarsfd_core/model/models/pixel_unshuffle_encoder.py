@@ -28,6 +28,7 @@ from diffusers.models.unets.unet_2d_blocks import AutoencoderTinyBlock
 from torch import nn
 
 from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.models._loading import copy_layer_weights
 
 __all__ = ["ENCODER_PRESETS", "PixelUnshuffleEncoder", "build_radar_encoder", "check_radar_encoder_fits"]
 
@@ -131,10 +132,7 @@ class PixelUnshuffleEncoder(ModelMixin, ConfigMixin):
 
 
 def _copy(dst: nn.Module, src: nn.Module) -> None:
-    try:
-        dst.load_state_dict(src.state_dict())
-    except RuntimeError as err:
-        raise ConfigError(f"radar encoder: layer {type(src).__name__} does not fit {type(dst).__name__}: {err}") from None
+    copy_layer_weights(dst, src, "radar encoder")
 
 
 def build_radar_encoder(preset: str, **overrides) -> PixelUnshuffleEncoder:

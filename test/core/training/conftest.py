@@ -35,3 +35,28 @@ def npz_overrides(run_dir: Path, pairs: Path, **training) -> dict:
 @pytest.fixture
 def debug_overrides() -> Callable[..., dict]:
     return npz_overrides
+
+
+def check_assembled_model(out: Path, component: str, best: dict) -> None:
+    """What a model directory assembled from a distillation run must hold: verified graphs, the run's
+    best threshold and validation figures, the distilled ``component`` in use, ONNX Runtime equal to torch."""
+    import json
+
+    from radarsfd_core.model.backends import load_backend
+    from radarsfd_core.model.backends.graphs import verify_graphs
+
+    verify_graphs(out)
+    cfg = json.loads((out / "pipeline_config.json").read_text())
+    assert cfg["point_threshold"] == best["threshold"]
+    assert cfg["info"][component]["val"]["cd_mean"] == best["cd_mean"]
+    radar = np.random.default_rng(0).integers(0, 256, (1, 256, 64), dtype=np.uint8)
+    torch_backend = load_backend(out, "torch", precision="float32")
+    assert getattr(torch_backend.pipeline, component) is not None  # the assembled directory runs the student
+    ref = torch_backend(radar)
+    got = load_backend(out, "onnxruntime")(radar)
+    assert np.abs(ref.bev - got.bev).max() < 1e-4
+
+
+@pytest.fixture
+def check_assembled() -> Callable[[Path, str, dict], None]:
+    return check_assembled_model

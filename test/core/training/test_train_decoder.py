@@ -11,8 +11,6 @@ import pytest
 import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.model.backends import load_backend
-from radarsfd_core.model.backends.graphs import verify_graphs
 from radarsfd_core.model.models._loading import load_diffusers_dir
 from radarsfd_core.model.models.pixel_shuffle_decoder import PixelShuffleDecoder
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
@@ -43,7 +41,7 @@ def _overrides(tmp_path: Path, pairs: Path, teacher: Path, **training) -> dict:
     }
 
 
-def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir):
+def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check_assembled):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=3, n=2)
     over = _overrides(tmp_path, pairs, teacher_dir)
     first = train_decoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
@@ -65,15 +63,7 @@ def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir):
     assert student.upscale == 8
 
     out = assemble_from_run(CONFIG, tmp_path / "fastdec", overrides=over)
-    verify_graphs(out)
-    cfg = json.loads((out / "pipeline_config.json").read_text())
-    assert cfg["point_threshold"] == best["threshold"] and cfg["info"]["decoder"]["val"]["cd_mean"] == best["cd_mean"]
-    radar = np.random.default_rng(0).integers(0, 256, (1, 256, 64), dtype=np.uint8)
-    torch_backend = load_backend(out, "torch", precision="float32")
-    assert torch_backend.pipeline.decoder is not None  # the assembled directory decodes with the student
-    ref = torch_backend(radar)
-    got = load_backend(out, "onnxruntime")(radar)
-    assert np.abs(ref.bev - got.bev).max() < 1e-4
+    check_assembled(out, "decoder", best)
     with pytest.raises(ConfigError, match="exists"):
         assemble_from_run(CONFIG, out, overrides=over)
 

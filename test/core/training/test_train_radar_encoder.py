@@ -12,8 +12,6 @@ import pytest
 import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.model.backends import load_backend
-from radarsfd_core.model.backends.graphs import verify_graphs
 from radarsfd_core.model.models.conditioning import encode_latent
 from radarsfd_core.model.models.pixel_shuffle_decoder import build_decoder
 from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
@@ -61,7 +59,7 @@ def test_the_training_target_is_inferences_single_step(tmp_path, make_npz_pairs,
     torch.testing.assert_close(target, inferred, rtol=0, atol=1e-6)
 
 
-def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir):
+def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check_assembled):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=3, n=2)
     over = _overrides(tmp_path, pairs, teacher_dir)
     first = train_radar_encoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
@@ -77,16 +75,7 @@ def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir):
 
     out = assemble_from_run(CONFIG, tmp_path / "fastenc", overrides=over)
     assert (out / "radar_encoder").is_dir() and (out / "decoder").is_dir()  # the teacher's decoder came along
-    verify_graphs(out)
-    cfg = json.loads((out / "pipeline_config.json").read_text())
-    assert cfg["point_threshold"] == best["threshold"]
-    assert cfg["info"]["radar_encoder"]["val"]["cd_mean"] == best["cd_mean"]
-    radar = np.random.default_rng(0).integers(0, 256, (1, 256, 64), dtype=np.uint8)
-    torch_backend = load_backend(out, "torch", precision="float32")
-    assert torch_backend.pipeline.radar_encoder is not None
-    ref = torch_backend(radar)
-    got = load_backend(out, "onnxruntime")(radar)
-    assert np.abs(ref.bev - got.bev).max() < 1e-4
+    check_assembled(out, "radar_encoder", best)
     with pytest.raises(ConfigError, match="exists"):
         assemble_from_run(CONFIG, out, overrides=over)
 
