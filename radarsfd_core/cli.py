@@ -37,6 +37,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
                       "distil a cheaper decoder against a model's frozen latent"),
     "train-radar-encoder": ("radarsfd_core.commands.train_radar_encoder",
                             "distil a cheaper radar encoder against a model's frozen vae encoder"),
+    "distill-unet": ("radarsfd_core.commands.distill_unet", "distil a smaller U-Net against a model's frozen U-Net"),
     "export": ("radarsfd_core.commands.export", "write a model directory's ONNX graphs (the onnxruntime backend)"),
 }
 

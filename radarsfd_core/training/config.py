@@ -16,7 +16,7 @@ import yaml
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.schedulers import DEFAULT_SCHEDULE
 
-__all__ = ["AE_DEFAULTS", "DECODER_DEFAULTS", "DENOISER_DEFAULTS", "RADAR_ENCODER_DEFAULTS", "config_reference", "deep_merge", "load_config", "load_yaml_with_base"]
+__all__ = ["AE_DEFAULTS", "DECODER_DEFAULTS", "DENOISER_DEFAULTS", "RADAR_ENCODER_DEFAULTS", "UNET_DISTILL_DEFAULTS", "config_reference", "deep_merge", "load_config", "load_yaml_with_base"]
 
 _COMMON_DATA = dict(
     source="radarhd",  # radarhd | npz
@@ -121,6 +121,17 @@ RADAR_ENCODER_DEFAULTS: dict[str, Any] = dict(
     model=dict(preset="unshuffle2_lite", init="levels", overrides={}),
     training=dict(_COMMON_TRAINING, batch_size=16, lr=3e-4, warmup_steps=100, ema_decay=0.0, autocast="none",
                   latent_weight=1.0, predicted_latent_weight=1.0),
+    validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8),
+)
+
+UNET_DISTILL_DEFAULTS: dict[str, Any] = dict(
+    run_dir="runs/unet_distill",
+    seed=0,
+    data=dict(_COMMON_DATA),
+    teacher=dict(path="models/radarsfd-cpu-s-fastenc"),  # pipeline dir: its U-Net is distilled, the rest stays frozen
+    model=dict(preset="cpu_lite", overrides={}),  # the student, random init
+    training=dict(_COMMON_TRAINING, batch_size=16, lr=5e-4, warmup_steps=100, ema_decay=0.995, autocast="none",
+                  one_step_fraction=0.5, noisy_timesteps=[999, 749, 499, 249]),
     validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8),
 )
 

@@ -9,8 +9,10 @@ Presets:
   ``prs-eth/marigold-depth-v1-1`` ``unet/`` dir when given;
 - ``sd2``: the SD2 U-Net (4 in channels) loaded from a local dir, widened 4 -> 8 by Marigold's
   rule (:func:`widen_conv_in`: repeat the conv_in weights and halve them);
-- ``cpu_small`` (the shipped default, 3.75 M), ``cpu_medium`` (~9 M), ``tiny`` (tests): plain
-  ResNet levels, attention only where cross-attention conditioning needs it.
+- ``cpu_small`` (3.75 M), ``cpu_lite`` (2.1 M: half the width at the two finest levels, where a
+  CPU spends most of the U-Net's time; the distilled student of ``radarsfd distill-unet``),
+  ``cpu_medium`` (~9 M), ``tiny`` (tests): plain ResNet levels, attention only where
+  cross-attention conditioning needs it.
 """
 
 from __future__ import annotations
@@ -49,6 +51,11 @@ UNET_PRESETS: dict[str, dict[str, Any]] = {
         sample_size=(32, 64), out_channels=4, layers_per_block=1, block_out_channels=(32, 64, 128, 128),
         down_block_types=("DownBlock2D",) * 4, up_block_types=("UpBlock2D",) * 4, mid_block_type="UNetMidBlock2D",
         attention_head_dim=32, cross_attention_dim=128, norm_num_groups=16,
+    ),
+    "cpu_lite": dict(
+        sample_size=(32, 64), out_channels=4, layers_per_block=1, block_out_channels=(16, 32, 64, 128),
+        down_block_types=("DownBlock2D",) * 4, up_block_types=("UpBlock2D",) * 4, mid_block_type="UNetMidBlock2D",
+        attention_head_dim=32, cross_attention_dim=128, norm_num_groups=8,
     ),
     "cpu_medium": dict(
         sample_size=(32, 64), out_channels=4, layers_per_block=1, block_out_channels=(64, 128, 256),

@@ -1,0 +1,37 @@
+# A smaller U-Net for radarsfd-cpu-s-fastenc: preset cpu_lite (16, 32, 64, 128 channels, 2.1 M
+# parameters against 3.75 M; half the width at the two finest levels, where the CPU spends most of
+# the U-Net's time), random init, distilled against the frozen U-Net's x0 prediction on every 4th
+# training frame and its mirror (11,400 radar BEVs; no cache, the teacher runs in the loop): half of
+# each batch at the single step (x_T = 0, t = T), half at the trailing 1 / 2 / 4-step timesteps.
+#   radarsfd distill-unet --config config/distill_unet_cpu_lite.yaml [--resume]   # -> runs/unet_distill_cpu_lite/best
+#   radarsfd distill-unet --config config/distill_unet_cpu_lite.yaml --assemble models/NEW
+run_dir: runs/unet_distill_cpu_lite
+seed: 0
+data:
+  source: radarhd
+  every: 4
+  mirror: true
+  val_every: 10
+  max_val_frames: 200   # the 200 validation frames the other runs score
+  lidar_target: binary
+teacher:
+  path: models/radarsfd-cpu-s-fastenc
+model:
+  preset: cpu_lite
+training:
+  batch_size: 16
+  lr: 5.0e-4
+  warmup_steps: 100
+  max_steps: 4000
+  max_minutes: 80
+  one_step_fraction: 0.5
+  noisy_timesteps: [999, 749, 499, 249]
+  ema_decay: 0.995
+  autocast: none
+  threads: 1
+  log_every: 20
+  val_every_steps: 250
+  checkpoint_every_steps: 250
+validation:
+  thresholds: [0.001, 0.002, 0.005, 0.01, 0.02]   # the teacher's threshold is 0.001
+  batch_size: 8

@@ -1,0 +1,37 @@
+"""``radarsfd distill-unet``: distil a smaller denoiser U-Net against a model's frozen U-Net.
+
+    radarsfd distill-unet --config config/distill_unet_cpu_lite.yaml [--resume]   # -> RUN_DIR/best
+    radarsfd distill-unet --config config/distill_unet_cpu_lite.yaml --assemble models/NEW [--threshold T]
+
+The teacher (``teacher.path``) stays frozen: its U-Net's x0 prediction on the sampler's inputs is
+the target. ``--assemble DIR`` writes a model directory from the teacher and ``RUN_DIR/best`` (the
+new ``unet/``, the best validation threshold unless ``--threshold`` is given) and exports its ONNX
+graphs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+
+from radarsfd_core.commands.train import add_assemble_arguments, add_training_arguments, overrides_from
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_training_arguments(parser, "U-Net distillation")
+    add_assemble_arguments(parser, "U-Net")
+
+
+def run(args: argparse.Namespace) -> int:
+    from radarsfd_core.training.distill_unet import assemble_from_run, distill_unet
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.assemble:
+        out = assemble_from_run(args.config, args.assemble, args.threshold, overrides=overrides_from(args))
+        print(json.dumps({"model_dir": str(out)}))
+        return 0
+    summary = distill_unet(args.config, resume=args.resume, progress=not args.no_progress,
+                           overrides=overrides_from(args))
+    print(json.dumps(summary, indent=2, default=str))
+    return 0
