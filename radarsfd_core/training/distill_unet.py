@@ -23,7 +23,6 @@ same frames (``RUN_DIR/teacher_val.json``). ``RUN_DIR/best/`` is the best studen
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -35,36 +34,28 @@ from torch.utils.data import Dataset
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.models.conditioning import denoise, radar_latent
 from radarsfd_core.model.models.unet import UNET_PRESETS, build_unet, unet_uses_cross_attention
-from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 from radarsfd_core.model.schedulers import predicted_x0
 from radarsfd_core.training.assemble import assemble_from_run as assemble_run
 from radarsfd_core.training.config import UNET_DISTILL_DEFAULTS
-from radarsfd_core.training.data import make_sources
-from radarsfd_core.training.train_radar_encoder import RadarBevs
-from radarsfd_core.training.trainer import Trainer
-from radarsfd_core.training.validation import ValResult, validate
+from radarsfd_core.training.distillation import ComponentDistiller, RadarBevs
 
 __all__ = ["UNetDistiller", "assemble_from_run", "distill_unet"]
 
 LATENT_HW = (32, 64)
 
 
-class UNetDistiller(Trainer):
-    """A smaller U-Net distilled from a pipeline's frozen U-Net on :class:`Trainer`."""
+class UNetDistiller(ComponentDistiller):
+    """A smaller U-Net distilled from a pipeline's frozen U-Net."""
 
     defaults = UNET_DISTILL_DEFAULTS
-    progress_label = "U-Net distillation"
+    component = "unet"
+    progress_label = "U-Net"
     progress_fields = ("loss", "mse_one_step", "mse_noisy")
 
     def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
                  overrides: dict[str, Any] | None = None):
         super().__init__(config_path, resume, progress, overrides)
         s = self.settings
-        if s["autocast"] != "none":
-            raise ConfigError("training.autocast: U-Net distillation runs in float32 (set 'none')")
-        self.teacher_dir = Path(self.config["teacher"]["path"])
-        self.teacher = RadarSFDPipeline.from_pretrained(self.teacher_dir, device=self.device, dtype="float32",
-                                                        channels_last=s["channels_last"])
         cfg = self.teacher.config
         if cfg.conditioning != "concat":
             raise ConfigError(f"teacher {self.teacher_dir}: U-Net distillation needs concat conditioning, "
@@ -85,14 +76,9 @@ class UNetDistiller(Trainer):
         for module in (self.teacher.vae, self.teacher.unet, self.teacher.radar_encoder):
             if module is not None:
                 module.requires_grad_(False)
-        self.train_pairs, self.val_pairs = make_sources(self.config["data"])
 
     def prepare(self) -> bool:
-        teacher_file = self.run_dir / "teacher_val.json"
-        if not teacher_file.is_file():
-            result = self._score(self.teacher)
-            teacher_file.write_text(json.dumps(dict(result, teacher=str(self.teacher_dir)), indent=2))
-        self.teacher_val = {k: v for k, v in json.loads(teacher_file.read_text()).items() if k != "per_threshold"}
+        self.score_teacher_once()
         return True
 
     def build_dataset(self) -> Dataset:
@@ -152,37 +138,6 @@ class UNetDistiller(Trainer):
         if n_one < err.shape[0]:
             terms["mse_noisy"] = float(err[n_one:].mean().detach())
         return loss, terms
-
-    # -- validation ----------------------------------------------------------------------------
-    def _pipeline_with(self, unet: nn.Module) -> RadarSFDPipeline:
-        t = self.teacher
-        return RadarSFDPipeline(t.vae, unet, t.scheduler, t.config, t.cond_encoder, device=self.device,
-                                dtype="float32", channels_last=t.channels_last, decoder=t.decoder,
-                                radar_encoder=t.radar_encoder)
-
-    @torch.no_grad()
-    def _score(self, pipe: RadarSFDPipeline) -> ValResult:
-        vcfg = self.config["validation"]
-        return validate(lambda radar: pipe(radar, steps=1, samples=1, seed=0).bev, self.val_pairs,
-                        vcfg["thresholds"], int(vcfg["batch_size"]))
-
-    def run_validation(self) -> tuple[ValResult, nn.Module]:
-        student = self.ema_copies()["unet"]
-        return self._score(self._pipeline_with(student)), student
-
-    def save_best(self, unet: nn.Module, result: ValResult) -> None:
-        best = self.run_dir / "best"
-        unet.save_pretrained(str(best), safe_serialization=True)
-        (best / "val_scores.json").write_text(json.dumps(dict(result, step=self.step, teacher=self.teacher_val),
-                                                         indent=2))
-
-    def save_final(self) -> None:
-        self.ema_copies()["unet"].save_pretrained(str(self.run_dir / "final"), safe_serialization=True)
-        self.summary.update(final=str(self.run_dir / "final"), teacher_val=self.teacher_val)
-        best_scores = self.run_dir / "best" / "val_scores.json"
-        if best_scores.is_file():
-            self.summary["best_val"] = {k: v for k, v in json.loads(best_scores.read_text()).items()
-                                        if k != "per_threshold"}
 
 
 def distill_unet(config_path: str | Path, resume: bool = False, progress: bool = True,

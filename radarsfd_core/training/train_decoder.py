@@ -21,7 +21,6 @@ turns a teacher directory and a student into a model directory with a ``decoder/
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -35,13 +34,12 @@ from radarsfd_core.model.models.conditioning import decode_latent
 from radarsfd_core.model.models.pixel_shuffle_decoder import (
     DECODER_PRESETS, PixelShuffleDecoder, build_decoder, check_decoder_fits,
 )
-from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 from radarsfd_core.training.assemble import assemble_from_run as assemble_run
 from radarsfd_core.training.assemble import assemble_with_component
 from radarsfd_core.training.config import DECODER_DEFAULTS
-from radarsfd_core.training.data import PairSource, lidar_to_target, make_sources
+from radarsfd_core.training.data import PairSource, lidar_to_target
 from radarsfd_core.training.decoder_latents import DecoderLatents, build_decoder_latents
-from radarsfd_core.training.trainer import Trainer
+from radarsfd_core.training.distillation import ComponentDistiller
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
 __all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder"]
@@ -76,10 +74,11 @@ def latent_crop(gen: torch.Generator, hw: tuple[int, int], crop: list[int] | Non
     return slice(top, top + h), slice(left, left + w)
 
 
-class DecoderTrainer(Trainer):
-    """A :class:`PixelShuffleDecoder` distilled from a pipeline's frozen decoder on :class:`Trainer`."""
+class DecoderTrainer(ComponentDistiller):
+    """A :class:`PixelShuffleDecoder` distilled from a pipeline's frozen decoder."""
 
     defaults = DECODER_DEFAULTS
+    component = "decoder"
     progress_label = "decoder"
     progress_fields = ("loss", "l1_lidar", "l1_pred")
 
@@ -87,12 +86,6 @@ class DecoderTrainer(Trainer):
                  overrides: dict[str, Any] | None = None, build_cache_only: bool = False):
         super().__init__(config_path, resume, progress, overrides)
         self.build_cache_only = build_cache_only
-        if self.settings["autocast"] != "none":
-            raise ConfigError("training.autocast: decoder distillation runs in float32 (set 'none')")
-        self.teacher_dir = Path(self.config["teacher"]["path"])
-        self.teacher = RadarSFDPipeline.from_pretrained(self.teacher_dir, device=self.device, dtype="float32",
-                                                        channels_last=self.settings["channels_last"])
-        self.train_pairs, self.val_pairs = make_sources(self.config["data"])
         self.val_gts = None
 
     # -- data ----------------------------------------------------------------------------------
@@ -107,16 +100,10 @@ class DecoderTrainer(Trainer):
         self.train_latents = self._latents(self.train_pairs)
         self.val_latents = self._latents(self.val_pairs)
         self.val_gts = [self.val_pairs.load(i)[1] for i in range(len(self.val_pairs))]
-        teacher_file = self.run_dir / "teacher_val.json"
-        if not teacher_file.is_file():
-            result = self._score(self.teacher.vae if self.teacher.decoder is None else self.teacher.decoder)
-            scores = {k: v for k, v in result.items() if k != "per_threshold"}
-            teacher_file.write_text(json.dumps(dict(scores, per_threshold=result["per_threshold"],
-                                                    teacher=str(self.teacher_dir)), indent=2))
-        self.teacher_val = json.loads(teacher_file.read_text())
+        self.score_teacher_once()
         if self.build_cache_only:
             self.summary.update(train_latents=str(self.train_latents["dir"]), val_latents=str(self.val_latents["dir"]),
-                                teacher_val={k: v for k, v in self.teacher_val.items() if k != "per_threshold"})
+                                teacher_val=self.teacher_val)
             return False
         return True
 
@@ -180,11 +167,12 @@ class DecoderTrainer(Trainer):
 
     # -- validation ----------------------------------------------------------------------------
     @torch.no_grad()
-    def _score(self, decoder: nn.Module) -> ValResult:
-        """Decode the validation frames' single-step latents with ``decoder`` and score them."""
+    def score(self, student: nn.Module | None) -> ValResult:
+        """Decode the validation frames' single-step latents with ``student`` (``None``: the teacher's
+        decoder) and score them; the latents are the teacher's, so only the decoder differs."""
+        decoder = self.teacher.decoder if student is None else student
         pred = self.val_latents["pred_z"]
         batch = int(self.config["validation"]["batch_size"])
-        decoder = None if decoder is self.teacher.vae else decoder
         bevs = []
         for s in range(0, len(pred), batch):
             z = torch.from_numpy(np.asarray(pred[s:s + batch], dtype=np.float32)).to(self.device)
@@ -193,27 +181,6 @@ class DecoderTrainer(Trainer):
         result = score_thresholds(bevs, self.val_gts, self.config["validation"]["thresholds"])
         result["n_frames"] = len(bevs)
         return result
-
-    def run_validation(self) -> tuple[ValResult, nn.Module]:
-        student = self.ema_copies()["decoder"]
-        return self._score(student), student
-
-    def save_best(self, decoder: nn.Module, result: ValResult) -> None:
-        best = self.run_dir / "best"
-        decoder.save_pretrained(str(best), safe_serialization=True)
-        scores = {k: v for k, v in result.items() if k != "per_threshold"}
-        (best / "val_scores.json").write_text(json.dumps(
-            dict(scores, step=self.step, per_threshold=result["per_threshold"],
-                 teacher={k: v for k, v in self.teacher_val.items() if k != "per_threshold"}), indent=2))
-
-    def save_final(self) -> None:
-        self.ema_copies()["decoder"].save_pretrained(str(self.run_dir / "final"), safe_serialization=True)
-        self.summary["final"] = str(self.run_dir / "final")
-        self.summary["teacher_val"] = {k: v for k, v in self.teacher_val.items() if k != "per_threshold"}
-        best_scores = self.run_dir / "best" / "val_scores.json"
-        if best_scores.is_file():
-            self.summary["best_val"] = {k: v for k, v in json.loads(best_scores.read_text()).items()
-                                        if k != "per_threshold"}
 
 
 def train_decoder(config_path: str | Path, resume: bool = False, progress: bool = True,

@@ -20,11 +20,9 @@ same frames (``RUN_DIR/teacher_val.json``). ``RUN_DIR/best/`` is the best studen
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import Dataset
@@ -34,44 +32,24 @@ from radarsfd_core.model.models.conditioning import denoise, encode_latent, resi
 from radarsfd_core.model.models.pixel_unshuffle_encoder import (
     ENCODER_PRESETS, PixelUnshuffleEncoder, build_radar_encoder, check_radar_encoder_fits,
 )
-from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 from radarsfd_core.training.assemble import assemble_from_run as assemble_run
 from radarsfd_core.training.config import RADAR_ENCODER_DEFAULTS
-from radarsfd_core.training.data import PairSource, make_sources
-from radarsfd_core.training.trainer import Trainer
-from radarsfd_core.training.validation import ValResult, validate
+from radarsfd_core.training.distillation import ComponentDistiller, RadarBevs
 
-__all__ = ["RadarBevs", "RadarEncoderTrainer", "assemble_from_run", "train_radar_encoder"]
-
-class RadarBevs(Dataset):
-    """The radar BEVs of a pair source as ``[1,256,64]`` float 0..1 (the lidar is not needed)."""
-
-    def __init__(self, source: PairSource):
-        self.source = source
-
-    def __len__(self) -> int:
-        return len(self.source)
-
-    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        radar = self.source.load(i)[0]
-        return {"radar": torch.from_numpy(radar.astype(np.float32) / 255.0)[None], "index": torch.tensor(i)}
+__all__ = ["RadarEncoderTrainer", "assemble_from_run", "train_radar_encoder"]
 
 
-class RadarEncoderTrainer(Trainer):
-    """A :class:`PixelUnshuffleEncoder` distilled from a pipeline's frozen radar path on :class:`Trainer`."""
+class RadarEncoderTrainer(ComponentDistiller):
+    """A :class:`PixelUnshuffleEncoder` distilled from a pipeline's frozen radar path."""
 
     defaults = RADAR_ENCODER_DEFAULTS
+    component = "radar_encoder"
     progress_label = "radar encoder"
     progress_fields = ("loss", "mse_latent", "mse_pred")
 
     def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
                  overrides: dict[str, Any] | None = None):
         super().__init__(config_path, resume, progress, overrides)
-        if self.settings["autocast"] != "none":
-            raise ConfigError("training.autocast: radar-encoder distillation runs in float32 (set 'none')")
-        self.teacher_dir = Path(self.config["teacher"]["path"])
-        self.teacher = RadarSFDPipeline.from_pretrained(self.teacher_dir, device=self.device, dtype="float32",
-                                                        channels_last=self.settings["channels_last"])
         cfg = self.teacher.config
         if cfg.conditioning != "concat" or cfg.alignment != "resize_latent":
             raise ConfigError(f"teacher {self.teacher_dir}: radar-encoder distillation needs concat conditioning with "
@@ -83,14 +61,9 @@ class RadarEncoderTrainer(Trainer):
             raise ConfigError("training: latent_weight and predicted_latent_weight are both 0; nothing to learn")
         self.teacher.scheduler.set_timesteps(1)
         self.t_single = self.teacher.scheduler.timesteps[0]
-        self.train_pairs, self.val_pairs = make_sources(self.config["data"])
 
     def prepare(self) -> bool:
-        teacher_file = self.run_dir / "teacher_val.json"
-        if not teacher_file.is_file():
-            result = self._score(self.teacher)
-            teacher_file.write_text(json.dumps(dict(result, teacher=str(self.teacher_dir)), indent=2))
-        self.teacher_val = {k: v for k, v in json.loads(teacher_file.read_text()).items() if k != "per_threshold"}
+        self.score_teacher_once()
         return True
 
     def build_dataset(self) -> Dataset:
@@ -143,37 +116,6 @@ class RadarEncoderTrainer(Trainer):
             terms["mse_pred"] = float(mse.detach())
         # log.csv has one fixed header: its ``latent_mse`` column holds the radar-latent term
         return loss, dict(terms, loss=float(loss.detach()), latent_mse=terms.get("mse_latent", float("nan")))
-
-    # -- validation ----------------------------------------------------------------------------
-    def _pipeline_with(self, encoder: nn.Module | None) -> RadarSFDPipeline:
-        t = self.teacher
-        return RadarSFDPipeline(t.vae, t.unet, t.scheduler, t.config, t.cond_encoder, device=self.device,
-                                dtype="float32", channels_last=t.channels_last, decoder=t.decoder,
-                                radar_encoder=encoder)
-
-    @torch.no_grad()
-    def _score(self, pipe: RadarSFDPipeline) -> ValResult:
-        vcfg = self.config["validation"]
-        return validate(lambda radar: pipe(radar, steps=1, samples=1, seed=0).bev, self.val_pairs,
-                        vcfg["thresholds"], int(vcfg["batch_size"]))
-
-    def run_validation(self) -> tuple[ValResult, nn.Module]:
-        student = self.ema_copies()["radar_encoder"]
-        return self._score(self._pipeline_with(student)), student
-
-    def save_best(self, encoder: nn.Module, result: ValResult) -> None:
-        best = self.run_dir / "best"
-        encoder.save_pretrained(str(best), safe_serialization=True)
-        (best / "val_scores.json").write_text(json.dumps(dict(result, step=self.step, teacher=self.teacher_val),
-                                                         indent=2))
-
-    def save_final(self) -> None:
-        self.ema_copies()["radar_encoder"].save_pretrained(str(self.run_dir / "final"), safe_serialization=True)
-        self.summary.update(final=str(self.run_dir / "final"), teacher_val=self.teacher_val)
-        best_scores = self.run_dir / "best" / "val_scores.json"
-        if best_scores.is_file():
-            self.summary["best_val"] = {k: v for k, v in json.loads(best_scores.read_text()).items()
-                                        if k != "per_threshold"}
 
 
 def train_radar_encoder(config_path: str | Path, resume: bool = False, progress: bool = True,

@@ -41,11 +41,14 @@ def test_base_inheritance_and_unknown_keys(tmp_path):
         load_config(tmp_path / "cycle.yaml", DENOISER_DEFAULTS)
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in CONFIG.glob("train_*.yaml")))
+@pytest.mark.parametrize("name", sorted(p.name for p in [*CONFIG.glob("train_*.yaml"), *CONFIG.glob("distill_*.yaml")]))
 def test_every_shipped_config_loads(name):
-    from radarsfd_core.training.config import AE_DEFAULTS, DECODER_DEFAULTS, RADAR_ENCODER_DEFAULTS
+    from radarsfd_core.training.config import (
+        AE_DEFAULTS, DECODER_DEFAULTS, RADAR_ENCODER_DEFAULTS, UNET_DISTILL_DEFAULTS,
+    )
 
     defaults = (AE_DEFAULTS if "autoencoder" in name else RADAR_ENCODER_DEFAULTS if "radar_encoder" in name
+                else UNET_DISTILL_DEFAULTS if "distill_unet" in name
                 else DECODER_DEFAULTS if "decoder" in name else DENOISER_DEFAULTS)
     cfg = load_config(CONFIG / name, defaults)
     assert cfg["run_dir"]
