@@ -3,10 +3,13 @@
     radarsfd train --config config/train_cpu_default.yaml            # builds the latent cache first
     radarsfd train --config config/train_cpu_default.yaml --resume   # continue from the last checkpoint
     radarsfd train --config config/train_cpu_default.yaml --build-cache-only
+    radarsfd train --config config/train_cpu_default.yaml --assemble models/NEW --parts-from models/radarsfd-cpu-s-fastenc
     torchrun --nproc_per_node 4 -m radarsfd_core.cli train --config config/train_paper_recipe.yaml
 
 SIGTERM / SIGINT (Ctrl-C) write a checkpoint and exit 0; ``training.max_minutes`` stops on a
-wall-time budget. The best pipeline by validation CD is ``RUN_DIR/best/``.
+wall-time budget. The best pipeline by validation CD is ``RUN_DIR/best/``. ``--assemble DIR
+--parts-from MODEL`` writes model directory DIR = MODEL's parts (its cheaper decoder and radar
+encoder) with ``RUN_DIR/best``'s U-Net, exported; MODEL must share the run's frozen autoencoder.
 """
 
 from __future__ import annotations
@@ -27,9 +30,9 @@ def add_training_arguments(parser: argparse.ArgumentParser, what: str) -> None:
 
 
 def add_assemble_arguments(parser: argparse.ArgumentParser, part: str) -> None:
-    """``--assemble DIR`` / ``--threshold`` of the distillation commands (``part``: the distilled component)."""
+    """``--assemble DIR`` / ``--threshold`` of the training commands (``part``: the trained component)."""
     parser.add_argument("--assemble", metavar="DIR", default=None,
-                        help=f"instead of training: write model directory DIR = teacher + RUN_DIR/best {part}, exported")
+                        help=f"instead of training: write model directory DIR with RUN_DIR/best's {part}, exported")
     parser.add_argument("--threshold", type=float, default=None,
                         help="with --assemble: point threshold (default: RUN_DIR/best's validation threshold)")
 
@@ -37,6 +40,9 @@ def add_assemble_arguments(parser: argparse.ArgumentParser, part: str) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_training_arguments(parser, "training")
     parser.add_argument("--build-cache-only", action="store_true", help="encode the latent cache and exit")
+    add_assemble_arguments(parser, "U-Net")
+    parser.add_argument("--parts-from", metavar="MODEL", default=None,
+                        help="with --assemble: the model directory whose other parts (decoder, radar encoder) go with it")
 
 
 def overrides_from(args: argparse.Namespace) -> dict:
@@ -54,6 +60,16 @@ def run(args: argparse.Namespace) -> int:
     from radarsfd_core.training.train_denoiser import train_denoiser
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.assemble or args.parts_from:
+        if not (args.assemble and args.parts_from):
+            raise SystemExit("radarsfd train: --assemble DIR and --parts-from MODEL go together")
+        from radarsfd_core.training.assemble import assemble_denoiser_run
+        from radarsfd_core.training.config import DENOISER_DEFAULTS
+
+        out = assemble_denoiser_run(args.config, DENOISER_DEFAULTS, args.parts_from, args.assemble, args.threshold,
+                                    overrides=overrides_from(args))
+        print(json.dumps({"model_dir": str(out)}))
+        return 0
     summary = train_denoiser(args.config, resume=args.resume, progress=not args.no_progress,
                              overrides=overrides_from(args), build_cache_only=args.build_cache_only)
     print(json.dumps(summary, indent=2, default=str))

@@ -1,27 +1,38 @@
-"""Assemble a distilled part (a cheaper ``decoder`` or ``radar_encoder``) into a model directory.
+"""Assemble a trained part (a ``decoder``, ``radar_encoder`` or ``unet``) into a model directory.
 
-Both distillations (``radarsfd train-decoder``, ``radarsfd train-radar-encoder``) end the same way:
-``RUN_DIR/best/`` (a diffusers directory plus ``val_scores.json``) and the teacher's components
-become a new model directory with the part as one more component, the best validation threshold,
-provenance in ``pipeline_config.json`` and exported, self-tested ONNX graphs. This module is that
-one path; each trainer only names its part, its class and its command.
+The distillations (``radarsfd train-decoder``, ``train-radar-encoder``, ``distill-unet``) end the
+same way: ``RUN_DIR/best/`` (a diffusers directory plus ``val_scores.json``) and the teacher's
+components become a new model directory with the part replaced or added, the best validation
+threshold, provenance in ``pipeline_config.json`` and exported, self-tested ONNX graphs. A denoiser
+run (``radarsfd train --assemble DIR --parts-from MODEL``) ends there too: its U-Net goes in
+beside another model's parts trained against the same frozen autoencoder. This module is that one
+path; each command only names its part, its class and its command.
+
+Calibrations fitted on the teacher's outputs (per-setting thresholds, confidence maps) do not
+carry over: a new part changes the outputs they were fitted on. Re-run ``radarsfd
+calibrate-threshold`` / ``calibrate-confidence`` on the assembled directory.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import torch
+from safetensors.torch import load_file
 from torch import nn
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline, load_pipeline_config, write_pipeline_config
 from radarsfd_core.training.config import config_reference, deep_merge, load_config
 
-__all__ = ["assemble_from_run", "assemble_with_component"]
+__all__ = ["assemble_denoiser_run", "assemble_from_run", "assemble_with_component"]
+
+log = logging.getLogger(__name__)
 
 #: the components a teacher directory may carry over into an assembled one
 _TEACHER_COMPONENTS = ("vae", "unet", "scheduler", "cond_encoder", "decoder", "radar_encoder")
@@ -51,9 +62,13 @@ def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Modul
             if comp != name and (teacher_dir / comp).is_dir():
                 shutil.copytree(teacher_dir / comp, out_dir / comp)
         module.save_pretrained(str(out_dir / name), safe_serialization=True)
+        dropped = sorted({*config.point_thresholds, *config.confidence_maps})
+        if dropped:
+            log.warning("assemble: %s's calibrations for %s were fitted on its own outputs and are not copied; "
+                        "re-run radarsfd calibrate-threshold / calibrate-confidence on %s", teacher_dir, dropped, out_dir)
         new_info = dict(config.info, **{name: dict(info or {}, source=_reference(source_dir),
                                                    teacher=_reference(teacher_dir))})
-        config = replace(config, info=new_info,
+        config = replace(config, info=new_info, point_thresholds={}, confidence_maps={},
                          point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
         write_pipeline_config(out_dir, config)
         RadarSFDPipeline.from_pretrained(out_dir)  # the assembled directory loads (its parts fit the vae)
@@ -86,3 +101,48 @@ def assemble_from_run(config_path: str | Path, defaults: dict[str, Any], name: s
     module = module_cls.from_pretrained(str(best), use_safetensors=True, local_files_only=True)
     return assemble_with_component(config["teacher"]["path"], name, module, best, out_dir,
                                    scores["threshold"] if threshold is None else threshold, info, export)
+
+
+#: pipeline settings a denoiser run and the model lending it parts must share
+_SHARED_SETTINGS = ("conditioning", "alignment", "mode", "prediction_type", "init_noise")
+
+
+def _same_tensors(a: Path, b: Path) -> bool:
+    """Whether two safetensors files hold the same tensors (names, shapes, values)."""
+    ta, tb = load_file(str(a)), load_file(str(b))
+    return ta.keys() == tb.keys() and all(ta[k].shape == tb[k].shape and torch.equal(ta[k], tb[k]) for k in ta)
+
+
+def assemble_denoiser_run(config_path: str | Path, defaults: dict[str, Any], parts_from: str | Path,
+                          out_dir: str | Path, threshold: float | None = None,
+                          overrides: dict[str, Any] | None = None, export: bool = True) -> Path:
+    """A model directory = ``parts_from``'s components (its decoder, radar encoder) with a denoiser
+    run's ``RUN_DIR/best`` U-Net, at the run's validation threshold unless ``threshold`` is given.
+
+    The parts only fit a U-Net trained in the same latent space: the run's frozen autoencoder must be
+    ``parts_from``'s (same tensors) and its scheduler and pipeline settings the same, else a named
+    error. The run's validation used the vae's own encoder and decoder, so validate the result."""
+    from diffusers import UNet2DConditionModel
+
+    config = load_config(config_path, defaults)
+    config = deep_merge(config, overrides) if overrides else config
+    best, parts_from = Path(config["run_dir"]) / "best", Path(parts_from)
+    if not (best / "pipeline_config.json").is_file():
+        raise CheckpointError(f"assemble: {best} has no pipeline_config.json (train first: radarsfd train --config {config_path})")
+    run_cfg, parts_cfg = load_pipeline_config(best), load_pipeline_config(parts_from)
+    for key in _SHARED_SETTINGS:
+        if getattr(run_cfg, key) != getattr(parts_cfg, key):
+            raise ConfigError(f"assemble: {key} differs between the run ({getattr(run_cfg, key)!r}) and "
+                              f"{parts_from} ({getattr(parts_cfg, key)!r})")
+    weights = "vae/diffusion_pytorch_model.safetensors"
+    if not (parts_from / weights).is_file() or not _same_tensors(best / weights, parts_from / weights):
+        raise CheckpointError(f"assemble: {parts_from}'s vae is not the run's frozen autoencoder; its parts work in "
+                              f"another latent space")
+    schedulers = [{k: v for k, v in json.loads((d / "scheduler" / "scheduler_config.json").read_text()).items()
+                   if not k.startswith("_")} for d in (best, parts_from)]
+    if schedulers[0] != schedulers[1]:
+        raise ConfigError(f"assemble: the run's scheduler differs from {parts_from}'s")
+    unet = UNet2DConditionModel.from_pretrained(str(best / "unet"), use_safetensors=True, local_files_only=True)
+    info = dict(config=config_reference(config_path), step=run_cfg.info.get("step"), val=run_cfg.info.get("val"))
+    return assemble_with_component(parts_from, "unet", unet, best, out_dir,
+                                   run_cfg.point_threshold if threshold is None else threshold, info, export)
