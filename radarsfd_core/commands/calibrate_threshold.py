@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.eval.threshold_calibration import DEFAULT_THRESHOLDS
+from radarsfd_core.eval.threshold_calibration import CRITERIA, DEFAULT_THRESHOLDS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None, help="sampling steps to calibrate (default: the model's)")
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K to calibrate (default: the model's)")
     parser.add_argument("--seed", type=int, default=0, help="ensemble seed")
+    parser.add_argument("--criterion", choices=sorted(CRITERIA), default="cd",
+                        help="what the chosen threshold minimises: the CD mean, or the sum of the CD and MHD means")
     parser.add_argument("--write", action="store_true", help="store the best threshold in the model's pipeline_config.json")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -38,6 +40,6 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--thresholds: expected comma-separated numbers, got {args.thresholds!r}") from None
     result = calibrate_point_threshold(args.model, args.radarhd, thresholds, every=args.every, write=args.write,
                                        progress=not args.no_progress, steps=args.steps, samples=args.samples,
-                                       seed=args.seed)
+                                       seed=args.seed, criterion=args.criterion)
     print(format_calibration(result))
     return 0

@@ -3,7 +3,10 @@
 The validation split is the held-out *training* trajectories (``train_val_trajectories``): the
 model densifies every ``every``-th of their frames once, with its default steps and samples (or
 the setting asked for), through :class:`~radarsfd_core.frame_processing.FrameProcessor` (the node's code); every candidate
-threshold is scored with the RadarHD protocol; the lowest CD mean wins. ``write`` stores it as
+threshold is scored with the RadarHD protocol; the lowest CD mean wins (``criterion="cd"``), or
+the lowest sum of the CD and MHD means (``"cd+mhd"``: both figures count, as in the product's
+accuracy bars, and a slightly higher threshold often buys a large MHD gain for a small CD cost).
+``write`` stores it as
 ``point_threshold`` in ``MODEL/pipeline_config.json`` through :class:`PipelineConfig` (validated,
 the one writer of that file), with the sweep under ``info.threshold_sweep``; another setting's
 threshold goes to ``point_thresholds["STEPSxK"]`` (sweep under ``info.threshold_sweeps``), which
@@ -23,10 +26,12 @@ from radarsfd_core.errors import ConfigError
 if TYPE_CHECKING:
     from radarsfd_core.frame_processing import FrameProcessor
 
-__all__ = ["DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold", "check_thresholds",
+__all__ = ["CRITERIA", "DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold", "check_thresholds", "choose_threshold",
            "format_calibration", "validation_outputs"]
 
 DEFAULT_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3)
+#: how the sweep picks its threshold: the figure to minimise over the candidates
+CRITERIA = {"cd": lambda m: m["cd_mean"], "cd+mhd": lambda m: m["cd_mean"] + m["mhd_mean"]}
 
 
 class ThresholdCalibration(NamedTuple):
@@ -39,6 +44,7 @@ class ThresholdCalibration(NamedTuple):
     every: int
     written_to: Path | None
     written_field: str | None = None  # "point_threshold" or 'point_thresholds["1x4"]': what was written
+    criterion: str = "cd"
 
 
 class ValidationOutputs(NamedTuple):
@@ -87,6 +93,13 @@ def check_thresholds(thresholds: Sequence[float]) -> list[float]:
     return candidates
 
 
+def choose_threshold(per_threshold: dict[float, dict[str, float]], criterion: str = "cd") -> float:
+    """The candidate whose RadarHD summary minimises ``criterion`` (:data:`CRITERIA`; first on ties)."""
+    if criterion not in CRITERIA:
+        raise ConfigError(f"criterion: expected one of {sorted(CRITERIA)}, got {criterion!r}")
+    return float(min(per_threshold, key=lambda t: CRITERIA[criterion](per_threshold[t])))
+
+
 def calibrate_point_threshold(
     model_dir: str | Path,
     radarhd_root: str | Path | None = None,
@@ -97,6 +110,7 @@ def calibrate_point_threshold(
     steps: int | None = None,
     samples: int | None = None,
     seed: int = 0,
+    criterion: str = "cd",
 ) -> ThresholdCalibration:
     """Sweep ``thresholds`` on the validation frames of ``radarhd_root`` (module docstring).
 
@@ -109,6 +123,8 @@ def calibrate_point_threshold(
     from radarsfd_core.training.validation import score_thresholds
 
     candidates = check_thresholds(thresholds)
+    if criterion not in CRITERIA:
+        raise ConfigError(f"criterion: expected one of {sorted(CRITERIA)}, got {criterion!r}")
     if every < 1:
         raise ConfigError(f"every: expected >= 1, got {every}")
     # checks the model directory and the setting before any data is read
@@ -116,13 +132,13 @@ def calibrate_point_threshold(
     outputs = validation_outputs(processor, radarhd_root, every, progress)
     sweep: dict[str, Any] = score_thresholds(outputs.bevs, outputs.lidars, candidates)
     frames, val_trajs = len(outputs.bevs), outputs.val_trajs
+    best = choose_threshold(sweep["per_threshold"], criterion)
     written = written_field = None
     if write:
         config = load_pipeline_config(processor.model_dir)
         key = setting_key(processor.settings.steps, processor.settings.samples)
-        record = {"frames": frames, "val_trajs": list(val_trajs), "every": every,
+        record = {"frames": frames, "val_trajs": list(val_trajs), "every": every, "criterion": criterion,
                   "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()}}
-        best = float(sweep["threshold"])
         if (processor.settings.steps, processor.settings.samples) == (config.num_inference_steps, config.ensemble_size):
             # the model's default setting: its point_threshold
             updated = replace(config, point_threshold=best, info={**config.info, "threshold_sweep": record})
@@ -133,13 +149,14 @@ def calibrate_point_threshold(
             updated = replace(config, point_thresholds={**config.point_thresholds, key: best},
                               info={**config.info, "threshold_sweeps": sweeps})
         written = write_pipeline_config(processor.model_dir, updated)
-    return ThresholdCalibration(float(sweep["threshold"]), sweep["per_threshold"], frames, list(val_trajs), every, written,
-                                written_field)
+    return ThresholdCalibration(best, sweep["per_threshold"], frames, list(val_trajs), every, written,
+                                written_field, criterion)
 
 
 def format_calibration(result: ThresholdCalibration) -> str:
     """The sweep as a table, the chosen threshold marked."""
-    lines = [f"{result.frames} validation frames (every {result.every}th) of trajectories {result.val_trajs}"]
+    lines = [f"{result.frames} validation frames (every {result.every}th) of trajectories {result.val_trajs}, "
+             f"lowest {result.criterion.upper()} wins"]
     for thr, m in result.per_threshold.items():
         mark = " <- best" if thr == result.threshold else ""
         lines.append(f"  threshold {thr:<6} CD {m['cd_mean']:.4f} / {m['cd_median']:.4f}  "

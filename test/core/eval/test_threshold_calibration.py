@@ -68,3 +68,28 @@ def test_calibrate_another_setting_writes_its_own_entry(radarhd_root, model_dir,
     assert proc.update(samples=1).point_threshold == 0.2
     assert proc.update(point_threshold=None, samples=4).point_threshold == k4  # ... until None returns it
     assert FrameProcessor(model_dir, backend="torch", samples=4).settings.point_threshold == k4
+
+
+def test_the_cd_plus_mhd_criterion_picks_the_lowest_sum(radarhd_root, model_dir, capsys):
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "400",
+                 "--thresholds", "0.3,0.45,0.6", "--criterion", "cd+mhd", "--write", "--no-progress"]) == 0
+    assert "lowest CD+MHD wins" in capsys.readouterr().out
+    after = load_pipeline_config(model_dir)
+    sweep = after.info["threshold_sweep"]
+    total = {float(k): v["cd_mean"] + v["mhd_mean"] for k, v in sweep["per_threshold"].items()}
+    assert sweep["criterion"] == "cd+mhd" and after.point_threshold == min(total, key=total.get)
+    with pytest.raises(SystemExit):  # argparse names the choices
+        main(["calibrate-threshold", "--model", str(model_dir), "--criterion", "mhd"])
+    assert "invalid choice: 'mhd'" in capsys.readouterr().err
+
+
+def test_the_criteria_choose_differently_where_cd_and_mhd_disagree():
+    from radarsfd_core.errors import ConfigError
+    from radarsfd_core.eval.threshold_calibration import choose_threshold
+
+    sweep = {0.005: {"cd_mean": 0.189, "mhd_mean": 0.141}, 0.05: {"cd_mean": 0.194, "mhd_mean": 0.130},
+             0.3: {"cd_mean": 0.215, "mhd_mean": 0.126}}
+    assert choose_threshold(sweep, "cd") == 0.005
+    assert choose_threshold(sweep, "cd+mhd") == 0.05
+    with pytest.raises(ConfigError, match="criterion"):
+        choose_threshold(sweep, "mhd")
