@@ -253,7 +253,8 @@ def test_overload_keeps_latest_frame_bounded_latency_and_memory(node, probe, sim
     before = latest_diagnostics(probe, time.monotonic())
     rss_before = node.rss_mb()
     published: dict[tuple[int, int], float] = {}
-    t_end = time.monotonic() + 4.0
+    burst_start = time.monotonic()
+    t_end = burst_start + 4.0
     next_t = time.monotonic()
     while time.monotonic() < t_end:  # 20 Hz
         msg = image_from_cube(cube, fresh_header())
@@ -274,8 +275,14 @@ def test_overload_keeps_latest_frame_bounded_latency_and_memory(node, probe, sim
     assert received >= 0.9 * len(published), (received, len(published))  # reliable, yet a starved reader may miss a few
     assert dropped > len(published) / 2 and processed == len(outputs)
     latencies = [outputs[k] - published[k] for k in outputs]
+    # latest frame wins: a frame waits at most for the one in hand, then its own run, so latency is
+    # bounded by about two frame times; a frame time here is the slowest the diagnostics reported
+    # during the burst (one frame's time alone understates a shared CPU's spread)
+    burst_totals = [float(v["last_total_ms"]) / 1e3 for t, m in probe.received[DIAG]
+                    if t >= burst_start and "last_total_ms" in (v := diagnostics_values(m))]
     inference_s = float(after["last_total_ms"]) / 1e3
-    assert max(latencies) < 2.5 * inference_s + 1.0, (latencies, inference_s)
+    frame_s = max([inference_s, *burst_totals])
+    assert max(latencies) < 2.5 * frame_s + 1.0, (latencies, frame_s, burst_totals)
     assert rss_after - rss_before < 100.0, f"memory grew {rss_before:.0f} -> {rss_after:.0f} MiB"
 
     # recovery: back to fast settings; no backlog of slow-setting frames: while the three fresh frames
