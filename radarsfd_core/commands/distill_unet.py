@@ -12,10 +12,8 @@ graphs.
 from __future__ import annotations
 
 import argparse
-import json
-import logging
 
-from radarsfd_core.commands.train import add_assemble_arguments, add_training_arguments, overrides_from
+from radarsfd_core.commands.train import add_assemble_arguments, add_training_arguments, run_distillation
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,12 +24,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from radarsfd_core.training.distill_unet import assemble_from_run, distill_unet
 
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    if args.assemble:
-        out = assemble_from_run(args.config, args.assemble, args.threshold, overrides=overrides_from(args))
-        print(json.dumps({"model_dir": str(out)}))
-        return 0
-    summary = distill_unet(args.config, resume=args.resume, progress=not args.no_progress,
-                           overrides=overrides_from(args))
-    print(json.dumps(summary, indent=2, default=str))
-    return 0
+    return run_distillation(args, distill_unet, assemble_from_run)

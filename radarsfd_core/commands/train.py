@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+from pathlib import Path
+from typing import Any, Callable
 
 
 def add_training_arguments(parser: argparse.ArgumentParser, what: str) -> None:
@@ -35,6 +37,21 @@ def add_assemble_arguments(parser: argparse.ArgumentParser, part: str) -> None:
                         help=f"instead of training: write model directory DIR with RUN_DIR/best's {part}, exported")
     parser.add_argument("--threshold", type=float, default=None,
                         help="with --assemble: point threshold (default: RUN_DIR/best's validation threshold)")
+
+
+def run_distillation(args: argparse.Namespace, train: Callable[..., dict], assemble: Callable[..., Path],
+                     **train_kwargs: Any) -> int:
+    """The body of the distillation commands: ``--assemble DIR`` writes the model directory with
+    ``assemble``, else ``train`` runs (or resumes) the config; either prints its result as JSON."""
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.assemble:
+        out = assemble(args.config, args.assemble, args.threshold, overrides=overrides_from(args))
+        print(json.dumps({"model_dir": str(out)}))
+        return 0
+    summary = train(args.config, resume=args.resume, progress=not args.no_progress, overrides=overrides_from(args),
+                    **train_kwargs)
+    print(json.dumps(summary, indent=2, default=str))
+    return 0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

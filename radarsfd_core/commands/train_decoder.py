@@ -13,10 +13,8 @@ exports its ONNX graphs.
 from __future__ import annotations
 
 import argparse
-import json
-import logging
 
-from radarsfd_core.commands.train import add_assemble_arguments, add_training_arguments, overrides_from
+from radarsfd_core.commands.train import add_assemble_arguments, add_training_arguments, run_distillation
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,12 +26,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from radarsfd_core.training.train_decoder import assemble_from_run, train_decoder
 
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    if args.assemble:
-        out = assemble_from_run(args.config, args.assemble, args.threshold, overrides=overrides_from(args))
-        print(json.dumps({"model_dir": str(out)}))
-        return 0
-    summary = train_decoder(args.config, resume=args.resume, progress=not args.no_progress,
-                            overrides=overrides_from(args), build_cache_only=args.build_cache_only)
-    print(json.dumps(summary, indent=2, default=str))
-    return 0
+    return run_distillation(args, train_decoder, assemble_from_run, build_cache_only=args.build_cache_only)

@@ -29,7 +29,6 @@ from typing import Any
 import torch
 from diffusers import UNet2DConditionModel
 from torch import nn
-from torch.utils.data import Dataset
 
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.models.conditioning import denoise, radar_latent
@@ -37,7 +36,7 @@ from radarsfd_core.model.models.unet import UNET_PRESETS, build_unet, unet_uses_
 from radarsfd_core.model.schedulers import predicted_x0
 from radarsfd_core.training.assemble import assemble_from_run as assemble_run
 from radarsfd_core.training.config import UNET_DISTILL_DEFAULTS
-from radarsfd_core.training.distillation import ComponentDistiller, RadarBevs
+from radarsfd_core.training.distillation import ComponentDistiller
 
 __all__ = ["UNetDistiller", "assemble_from_run", "distill_unet"]
 
@@ -60,9 +59,7 @@ class UNetDistiller(ComponentDistiller):
         if cfg.conditioning != "concat":
             raise ConfigError(f"teacher {self.teacher_dir}: U-Net distillation needs concat conditioning, "
                               f"got {cfg.conditioning!r}")
-        if cfg.mode == "diffusion" and cfg.init_noise != "zero":
-            raise ConfigError(f"teacher {self.teacher_dir}: init_noise {cfg.init_noise!r}; the distilled single step "
-                              f"starts from x_T = 0 (init_noise 'zero')")
+        self.require_zero_init_noise()
         self.one_step_fraction = 1.0 if cfg.mode == "regressor" else float(s["one_step_fraction"])
         if not 0.0 < self.one_step_fraction <= 1.0:
             raise ConfigError(f"training.one_step_fraction: expected 0 < f <= 1, got {self.one_step_fraction}")
@@ -76,13 +73,6 @@ class UNetDistiller(ComponentDistiller):
         for module in (self.teacher.vae, self.teacher.unet, self.teacher.radar_encoder):
             if module is not None:
                 module.requires_grad_(False)
-
-    def prepare(self) -> bool:
-        self.score_teacher_once()
-        return True
-
-    def build_dataset(self) -> Dataset:
-        return RadarBevs(self.train_pairs)
 
     # -- model ---------------------------------------------------------------------------------
     def build_model(self) -> tuple[dict[str, nn.Module], nn.Module]:
@@ -101,23 +91,26 @@ class UNetDistiller(ComponentDistiller):
         return {"unet": student}, student
 
     # -- objective -----------------------------------------------------------------------------
-    def inputs(self, radar: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
-        """(radar latent z [B,4,32,64], x_t [B,4,32,64], t [B], n_one_step) of a radar batch: the first
-        ``n_one_step`` at (x_T = 0, t = T), the rest at a listed timestep noised from the teacher's
-        single-step latent. All from the frozen teacher."""
+    def inputs(self, radar: torch.Tensor, generator: torch.Generator
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int, torch.Tensor | None]:
+        """(radar latent z [B,4,32,64], x_t [B,4,32,64], t [B], n_one_step, x0 [B,4,32,64] or None) of a
+        radar batch: the first ``n_one_step`` at (x_T = 0, t = T), the rest at a listed timestep noised
+        from the teacher's single-step latent ``x0`` (computed only when there is a rest; it is also
+        the one-step share's target). All from the frozen teacher."""
         t = self.teacher
         z = radar_latent(t.vae, radar, t.config.alignment, LATENT_HW, t.radar_encoder).float()
         b = z.shape[0]
         n_one = b if t.config.mode == "regressor" else max(1, round(self.one_step_fraction * b))
         timesteps = torch.full((b,), self.t_single, dtype=torch.long)
         x_t = torch.zeros_like(z)
+        x0 = None
         if n_one < b:
             x0 = predicted_x0(t.scheduler, self._call(t.unet, x_t, timesteps, z), x_t, timesteps)
             pick = torch.randint(len(self.noisy_timesteps), (b - n_one,), generator=generator)
             timesteps[n_one:] = self.noisy_timesteps[pick]
             noise = torch.randn(x0[n_one:].shape, generator=generator).to(self.device)
             x_t[n_one:] = t.scheduler.add_noise(x0[n_one:], noise, timesteps[n_one:].to(self.device))
-        return z, x_t, timesteps, n_one
+        return z, x_t, timesteps, n_one, x0
 
     def _call(self, unet: nn.Module, x_t: torch.Tensor, timesteps: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         fmt = self.memory_format
@@ -128,8 +121,13 @@ class UNetDistiller(ComponentDistiller):
         radar = batch["radar"].to(self.device).contiguous(memory_format=self.memory_format)
         scheduler = self.teacher.scheduler
         with torch.no_grad():
-            z, x_t, timesteps, n_one = self.inputs(radar, generator)
-            target = predicted_x0(scheduler, self._call(self.teacher.unet, x_t, timesteps, z), x_t, timesteps)
+            z, x_t, timesteps, n_one, x0 = self.inputs(radar, generator)
+            if x0 is None:  # every sample at the single step
+                target = predicted_x0(scheduler, self._call(self.teacher.unet, x_t, timesteps, z), x_t, timesteps)
+            else:  # the single step's x0 is its share's target; the teacher runs again on the noised rest only
+                rest = slice(n_one, None)
+                noisy = self._call(self.teacher.unet, x_t[rest], timesteps[rest], z[rest])
+                target = torch.cat([x0[:n_one], predicted_x0(scheduler, noisy, x_t[rest], timesteps[rest])])
         pred = predicted_x0(scheduler, self._call(self.model, x_t, timesteps, z), x_t, timesteps)
         err = (pred - target).square().mean(dim=(1, 2, 3))  # [B]
         loss = err.mean()

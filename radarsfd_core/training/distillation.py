@@ -64,6 +64,22 @@ class ComponentDistiller(Trainer):
                                                         channels_last=self.settings["channels_last"])
         self.train_pairs, self.val_pairs = make_sources(self.config["data"])
 
+    # -- what most distillers share (the decoder's overrides them) -------------------------------
+    def prepare(self) -> bool:
+        self.score_teacher_once()
+        return True
+
+    def build_dataset(self) -> Dataset:
+        """The radar BEVs of the training pairs: the teacher computes the targets in the loop."""
+        return RadarBevs(self.train_pairs)
+
+    def require_zero_init_noise(self) -> None:
+        """A distilled single step starts from x_T = 0: a diffusion teacher must sample from zeros."""
+        cfg = self.teacher.config
+        if cfg.mode == "diffusion" and cfg.init_noise != "zero":
+            raise ConfigError(f"teacher {self.teacher_dir}: init_noise {cfg.init_noise!r}; the distilled single step "
+                              f"starts from x_T = 0 (init_noise 'zero')")
+
     # -- the teacher ---------------------------------------------------------------------------
     def pipeline_with(self, student: nn.Module | None) -> RadarSFDPipeline:
         """The teacher pipeline with ``student`` as its :attr:`component` (``None``: the teacher itself)."""

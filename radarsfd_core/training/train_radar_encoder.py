@@ -25,7 +25,6 @@ from typing import Any
 
 import torch
 from torch import nn
-from torch.utils.data import Dataset
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.models.conditioning import denoise, encode_latent, resize_radar_latent
@@ -34,7 +33,7 @@ from radarsfd_core.model.models.pixel_unshuffle_encoder import (
 )
 from radarsfd_core.training.assemble import assemble_from_run as assemble_run
 from radarsfd_core.training.config import RADAR_ENCODER_DEFAULTS
-from radarsfd_core.training.distillation import ComponentDistiller, RadarBevs
+from radarsfd_core.training.distillation import ComponentDistiller
 
 __all__ = ["RadarEncoderTrainer", "assemble_from_run", "train_radar_encoder"]
 
@@ -54,20 +53,11 @@ class RadarEncoderTrainer(ComponentDistiller):
         if cfg.conditioning != "concat" or cfg.alignment != "resize_latent":
             raise ConfigError(f"teacher {self.teacher_dir}: radar-encoder distillation needs concat conditioning with "
                               f"resize_latent alignment, got {cfg.conditioning!r} / {cfg.alignment!r}")
-        if cfg.mode == "diffusion" and cfg.init_noise != "zero":
-            raise ConfigError(f"teacher {self.teacher_dir}: init_noise {cfg.init_noise!r}; the distilled single step "
-                              f"starts from x_T = 0 (init_noise 'zero')")
+        self.require_zero_init_noise()
         if float(self.settings["latent_weight"]) <= 0 and float(self.settings["predicted_latent_weight"]) <= 0:
             raise ConfigError("training: latent_weight and predicted_latent_weight are both 0; nothing to learn")
         self.teacher.scheduler.set_timesteps(1)
         self.t_single = self.teacher.scheduler.timesteps[0]
-
-    def prepare(self) -> bool:
-        self.score_teacher_once()
-        return True
-
-    def build_dataset(self) -> Dataset:
-        return RadarBevs(self.train_pairs)
 
     # -- model ---------------------------------------------------------------------------------
     def build_model(self) -> tuple[dict[str, nn.Module], nn.Module]:

@@ -58,11 +58,12 @@ def test_one_step_targets_are_inferences_single_step_and_the_rest_the_samplers_t
     radar = np.random.default_rng(0).integers(0, 256, (4, 256, 64), dtype=np.uint8)
     x = torch.from_numpy(radar.astype(np.float32) / 255)[:, None]
     with torch.no_grad():
-        z, x_t, timesteps, n_one = trainer.inputs(x, torch.Generator().manual_seed(0))
+        z, x_t, timesteps, n_one, x0 = trainer.inputs(x, torch.Generator().manual_seed(0))
         target = trainer._call(trainer.teacher.unet, x_t, timesteps, z)  # prediction_type sample: x0
     assert n_one == 2  # one_step_fraction 0.5 of 4
     inferred, _, _, _ = trainer.teacher.predict_latents(radar, steps=1, samples=1, seed=0)
     torch.testing.assert_close(target[:n_one], inferred[:n_one], rtol=0, atol=1e-6)
+    torch.testing.assert_close(x0[:n_one], inferred[:n_one], rtol=0, atol=1e-6)  # the loss's one-step targets
     assert torch.all(x_t[:n_one] == 0) and torch.all(timesteps[:n_one] == 999)
     assert set(timesteps[n_one:].tolist()) <= {999, 749, 499, 249}
     assert float(x_t[n_one:].abs().mean()) > 0.1  # noised inputs, not zeros
