@@ -79,10 +79,12 @@ def main() -> int:
             pub.publish(msg)  # one frame in flight at a time: latency, not queueing
             sent += 1
             wait_until = time.monotonic() + 3.0  # an unanswered frame (lost in transport) is given up
+            # block in the wait set as a subscriber's rclpy.spin does (it wakes on arrival): a short
+            # timeout polled here would keep this process busy on the cores the node needs
             while len(latencies_ms) == answered and time.monotonic() < wait_until:
-                rclpy.spin_once(node, timeout_sec=0.005)
+                rclpy.spin_once(node, timeout_sec=max(wait_until - time.monotonic(), 0.0))
             while time.monotonic() < slot_end:
-                rclpy.spin_once(node, timeout_sec=0.005)
+                rclpy.spin_once(node, timeout_sec=max(slot_end - time.monotonic(), 0.0))
         timed = np.array(latencies_ms[warmup:total])
         result = {"frames": int(timed.size), "sent": sent, "median_ms": float(np.median(timed)),
                   "p95_ms": float(np.percentile(timed, 95)), "max_ms": float(timed.max()),
