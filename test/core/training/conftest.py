@@ -60,3 +60,59 @@ def check_assembled_model(out: Path, component: str, best: dict) -> None:
 @pytest.fixture
 def check_assembled() -> Callable[[Path, str, dict], None]:
     return check_assembled_model
+
+
+def save_tiny_teacher(folder: Path, *, decoder: bool = False, radar_encoder: bool = False) -> Path:
+    """A tiny single-step teacher in ``folder/teacher``, optionally with the distilled decoder and radar
+    encoder components the shipped default carries. Its BEV sits mid-range, so thresholds pick points
+    and distillation targets vary."""
+    import torch
+
+    from radarsfd_core.model.models.pixel_shuffle_decoder import build_decoder
+    from radarsfd_core.model.models.pixel_unshuffle_encoder import ENCODER_PRESETS, PixelUnshuffleEncoder
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
+    from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
+
+    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero")
+    if not (decoder or radar_encoder):
+        with torch.no_grad():
+            pipe.vae.decoder.layers[-1].bias.fill_(0.5)
+        return pipe.save_pretrained(folder / "teacher")
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(5)
+        student_decoder = build_decoder("tiny")
+        encoder = (PixelUnshuffleEncoder.from_tiny_encoder(pipe.vae, **ENCODER_PRESETS["tiny"])
+                   if radar_encoder else None)
+    with torch.no_grad():
+        student_decoder.layers[-2].bias.fill_(0.3)
+    pipe = RadarSFDPipeline(pipe.vae, pipe.unet, pipe.scheduler, pipe.config, decoder=student_decoder,
+                            radar_encoder=encoder)
+    return pipe.save_pretrained(folder / "teacher")
+
+
+def distillation_overrides(tmp_path: Path, pairs: Path, teacher: Path, model: dict, batch_size: int = 2,
+                           sections: dict | None = None, **training) -> dict:
+    """Overrides a distillation config takes in tests: npz pairs, every frame, no mirror, 3 steps
+    (validated and checkpointed at step 2), two thresholds; ``training`` on top of that, ``sections``
+    as further top-level overrides (a cache folder)."""
+    return {
+        "run_dir": str(tmp_path / "run"),
+        "teacher": {"path": str(teacher)},
+        "data": {"source": "npz", "npz_dir": str(pairs), "every": 1, "val_every": 1, "max_val_frames": 2,
+                 "mirror": False},
+        "model": model,
+        "training": dict(dict(batch_size=batch_size, max_steps=3, warmup_steps=1, val_every_steps=2,
+                              checkpoint_every_steps=2, log_every=1, threads=1, max_minutes=None), **training),
+        "validation": {"thresholds": [0.3, 0.5], "batch_size": 2},
+        **(sections or {}),
+    }
+
+
+@pytest.fixture(scope="session")
+def tiny_teacher() -> Callable[..., Path]:
+    return save_tiny_teacher
+
+
+@pytest.fixture(scope="session")
+def distill_overrides() -> Callable[..., dict]:
+    return distillation_overrides

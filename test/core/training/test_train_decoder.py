@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -13,7 +14,6 @@ import torch
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.models._loading import load_diffusers_dir
 from radarsfd_core.model.models.pixel_shuffle_decoder import PixelShuffleDecoder
-from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 from radarsfd_core.training.train_decoder import DecoderTrainer, assemble_from_run, train_decoder
 
 REPO = Path(__file__).resolve().parents[3]
@@ -21,29 +21,24 @@ CONFIG = REPO / "config" / "train_decoder_cpu.yaml"
 
 
 @pytest.fixture(scope="module")
-def teacher_dir(tmp_path_factory) -> Path:
-    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero")
-    with torch.no_grad():
-        pipe.vae.decoder.layers[-1].bias.fill_(0.5)  # a mid-range BEV, so the distillation targets vary
-    return pipe.save_pretrained(tmp_path_factory.mktemp("teacher") / "teacher")
+def teacher_dir(tmp_path_factory, tiny_teacher) -> Path:
+    """A tiny single-step teacher, no distilled components."""
+    return tiny_teacher(tmp_path_factory.mktemp("teacher"))
 
 
-def _overrides(tmp_path: Path, pairs: Path, teacher: Path, **training) -> dict:
-    return {
-        "run_dir": str(tmp_path / "run"),
-        "teacher": {"path": str(teacher)},
-        "decoder_latents": {"dir": str(tmp_path / "cache")},
-        "data": {"source": "npz", "npz_dir": str(pairs), "every": 1, "val_every": 1, "max_val_frames": 2},
-        "model": {"preset": "tiny", "init": "fold"},
-        "training": dict(dict(batch_size=2, max_steps=3, warmup_steps=1, val_every_steps=2, checkpoint_every_steps=2,
-                              latent_crop=[8, 16], log_every=1), **training),
-        "validation": {"thresholds": [0.3, 0.5], "batch_size": 2},
-    }
+@pytest.fixture
+def overrides(tmp_path, distill_overrides) -> Callable[..., dict]:
+    """``overrides(pairs, teacher, **training)``: this config's test overrides."""
+    def make(pairs: Path, teacher: Path, **training) -> dict:
+        return distill_overrides(tmp_path, pairs, teacher, {"preset": "tiny", "init": "fold"},
+                                 sections={"decoder_latents": {"dir": str(tmp_path / "cache")}},
+                                 **dict({"latent_crop": [8, 16]}, **training))
+    return make
 
 
-def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check_assembled):
+def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check_assembled, overrides):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=3, n=2)
-    over = _overrides(tmp_path, pairs, teacher_dir)
+    over = overrides(pairs, teacher_dir)
     first = train_decoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
     assert first["step"] == 2
     resumed = train_decoder(CONFIG, resume=True, progress=False, overrides=over)
@@ -68,10 +63,10 @@ def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check
         assemble_from_run(CONFIG, out, overrides=over)
 
 
-def test_folded_start_matches_the_teacher_away_from_the_crop_border(tmp_path, make_npz_pairs, teacher_dir):
+def test_folded_start_matches_the_teacher_away_from_the_crop_border(tmp_path, make_npz_pairs, teacher_dir, overrides):
     """Step 0 of the distillation: the folded student already gives the teacher's output inside the crop."""
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
-    trainer = DecoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, teacher_dir))
+    trainer = DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir))
     trainer.prepare()
     modules, student = trainer.build_model()
     z = torch.from_numpy(np.asarray(trainer.train_latents["pred_z"][:2], dtype=np.float32))
@@ -84,10 +79,10 @@ def test_folded_start_matches_the_teacher_away_from_the_crop_border(tmp_path, ma
     torch.testing.assert_close(got[..., 1:-1, 1:-1], ref[..., 1:-1, 1:-1], rtol=0, atol=2e-5)
 
 
-def test_assemble_without_a_trained_decoder_is_a_clear_error(tmp_path, make_npz_pairs, teacher_dir):
+def test_assemble_without_a_trained_decoder_is_a_clear_error(tmp_path, make_npz_pairs, teacher_dir, overrides):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     with pytest.raises(CheckpointError, match="train first"):
-        assemble_from_run(CONFIG, tmp_path / "out", overrides=_overrides(tmp_path, pairs, teacher_dir))
+        assemble_from_run(CONFIG, tmp_path / "out", overrides=overrides(pairs, teacher_dir))
 
 
 def test_teacher_fingerprint_follows_the_latent_not_the_threshold(tmp_path, teacher_dir):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -13,8 +14,6 @@ import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.models.conditioning import encode_latent
-from radarsfd_core.model.models.pixel_shuffle_decoder import build_decoder
-from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 from radarsfd_core.training.train_radar_encoder import RadarEncoderTrainer, assemble_from_run, train_radar_encoder
 
@@ -23,34 +22,22 @@ CONFIG = REPO / "config" / "train_radar_encoder_cpu.yaml"
 
 
 @pytest.fixture(scope="module")
-def teacher_dir(tmp_path_factory) -> Path:
+def teacher_dir(tmp_path_factory, tiny_teacher) -> Path:
     """A tiny single-step teacher with a decoder component (as the shipped default has)."""
-    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero")
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(5)
-        decoder = build_decoder("tiny")
-    with torch.no_grad():
-        decoder.layers[-2].bias.fill_(0.3)  # a mid-range BEV, so thresholds pick points
-    pipe = RadarSFDPipeline(pipe.vae, pipe.unet, pipe.scheduler, pipe.config, decoder=decoder)
-    return pipe.save_pretrained(tmp_path_factory.mktemp("teacher") / "teacher")
+    return tiny_teacher(tmp_path_factory.mktemp("teacher"), decoder=True)
 
 
-def _overrides(tmp_path: Path, pairs: Path, teacher: Path, **training) -> dict:
-    return {
-        "run_dir": str(tmp_path / "run"),
-        "teacher": {"path": str(teacher)},
-        "data": {"source": "npz", "npz_dir": str(pairs), "every": 1, "val_every": 1, "max_val_frames": 2,
-                 "mirror": False},
-        "model": {"preset": "tiny", "init": "levels"},
-        "training": dict(dict(batch_size=2, max_steps=3, warmup_steps=1, val_every_steps=2, checkpoint_every_steps=2,
-                              log_every=1, threads=1, max_minutes=None), **training),
-        "validation": {"thresholds": [0.3, 0.5], "batch_size": 2},
-    }
+@pytest.fixture
+def overrides(tmp_path, distill_overrides) -> Callable[..., dict]:
+    """``overrides(pairs, teacher, **training)``: this config's test overrides."""
+    def make(pairs: Path, teacher: Path, **training) -> dict:
+        return distill_overrides(tmp_path, pairs, teacher, {"preset": "tiny", "init": "levels"}, **training)
+    return make
 
 
-def test_the_training_target_is_inferences_single_step(tmp_path, make_npz_pairs, teacher_dir):
+def test_the_training_target_is_inferences_single_step(tmp_path, make_npz_pairs, teacher_dir, overrides):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
-    trainer = RadarEncoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, teacher_dir))
+    trainer = RadarEncoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir))
     radar = np.random.default_rng(0).integers(0, 256, (2, 256, 64), dtype=np.uint8)
     x = torch.from_numpy(radar.astype(np.float32) / 255)[:, None]
     with torch.no_grad():
@@ -59,9 +46,9 @@ def test_the_training_target_is_inferences_single_step(tmp_path, make_npz_pairs,
     torch.testing.assert_close(target, inferred, rtol=0, atol=1e-6)
 
 
-def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check_assembled):
+def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check_assembled, overrides):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=3, n=2)
-    over = _overrides(tmp_path, pairs, teacher_dir)
+    over = overrides(pairs, teacher_dir)
     first = train_radar_encoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
     assert first["step"] == 2
     resumed = train_radar_encoder(CONFIG, resume=True, progress=False, overrides=over)
@@ -80,18 +67,18 @@ def test_distil_resume_and_assemble(tmp_path, make_npz_pairs, teacher_dir, check
         assemble_from_run(CONFIG, out, overrides=over)
 
 
-def test_assemble_without_a_trained_encoder_is_a_clear_error(tmp_path, make_npz_pairs, teacher_dir):
+def test_assemble_without_a_trained_encoder_is_a_clear_error(tmp_path, make_npz_pairs, teacher_dir, overrides):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     with pytest.raises(CheckpointError, match="train first"):
-        assemble_from_run(CONFIG, tmp_path / "out", overrides=_overrides(tmp_path, pairs, teacher_dir))
+        assemble_from_run(CONFIG, tmp_path / "out", overrides=overrides(pairs, teacher_dir))
 
 
-def test_teachers_it_cannot_distil_are_named(tmp_path, make_npz_pairs):
+def test_teachers_it_cannot_distil_are_named(tmp_path, make_npz_pairs, overrides):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     gaussian = make_tiny_pipeline(seed=1, prediction_type="sample", init_noise="gaussian")
     path = gaussian.save_pretrained(tmp_path / "gaussian")
     with pytest.raises(ConfigError, match="init_noise"):
-        RadarEncoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, path))
+        RadarEncoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, path))
     cross = make_tiny_pipeline(seed=1, conditioning="cross_attn").save_pretrained(tmp_path / "cross")
     with pytest.raises(ConfigError, match="concat conditioning"):
-        RadarEncoderTrainer(CONFIG, progress=False, overrides=_overrides(tmp_path, pairs, cross))
+        RadarEncoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, cross))
