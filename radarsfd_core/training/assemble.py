@@ -45,9 +45,11 @@ def _reference(path: Path) -> str:
 
 def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Module, source_dir: Path,
                             out_dir: str | Path, point_threshold: float | None = None,
-                            info: dict[str, Any] | None = None, export: bool = True) -> Path:
+                            info: dict[str, Any] | None = None, export: bool = True,
+                            settings: dict[str, Any] | None = None) -> Path:
     """``out_dir`` = the teacher directory's components with component ``name`` (``decoder``,
-    ``radar_encoder``) set to ``module``. Provenance goes to ``pipeline_config.json`` ``info[name]``;
+    ``radar_encoder``, ``unet``) set to ``module``, and the pipeline ``settings`` that belong to that
+    component (the U-Net's ``mode``) replaced. Provenance goes to ``pipeline_config.json`` ``info[name]``;
     the result must load, and with ``export`` its ONNX graphs are written and self-tested. On failure
     nothing is left behind. The teacher directory is only read."""
     teacher_dir, out_dir = Path(teacher_dir), Path(out_dir)
@@ -68,7 +70,7 @@ def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Modul
                         "re-run radarsfd calibrate-threshold / calibrate-confidence on %s", teacher_dir, dropped, out_dir)
         new_info = dict(config.info, **{name: dict(info or {}, source=_reference(source_dir),
                                                    teacher=_reference(teacher_dir))})
-        config = replace(config, info=new_info, point_thresholds={}, confidence_maps={},
+        config = replace(config, **(settings or {}), info=new_info, point_thresholds={}, confidence_maps={},
                          point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
         write_pipeline_config(out_dir, config)
         RadarSFDPipeline.from_pretrained(out_dir)  # the assembled directory loads (its parts fit the vae)
@@ -103,8 +105,9 @@ def assemble_from_run(config_path: str | Path, defaults: dict[str, Any], name: s
                                    scores["threshold"] if threshold is None else threshold, info, export)
 
 
-#: pipeline settings a denoiser run and the model lending it parts must share
-_SHARED_SETTINGS = ("conditioning", "alignment", "mode", "prediction_type", "init_noise")
+#: pipeline settings a denoiser run and the model lending it parts must share (``mode``, diffusion or
+#: regressor, is the U-Net's own and comes with it: the parts encode and decode the same latents either way)
+_SHARED_SETTINGS = ("conditioning", "alignment", "prediction_type", "init_noise")
 
 
 def _same_tensors(a: Path, b: Path) -> bool:
@@ -145,4 +148,5 @@ def assemble_denoiser_run(config_path: str | Path, defaults: dict[str, Any], par
     unet = UNet2DConditionModel.from_pretrained(str(best / "unet"), use_safetensors=True, local_files_only=True)
     info = dict(config=config_reference(config_path), step=run_cfg.info.get("step"), val=run_cfg.info.get("val"))
     return assemble_with_component(parts_from, "unet", unet, best, out_dir,
-                                   run_cfg.point_threshold if threshold is None else threshold, info, export)
+                                   run_cfg.point_threshold if threshold is None else threshold, info, export,
+                                   settings={"mode": run_cfg.mode})

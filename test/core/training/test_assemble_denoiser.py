@@ -62,6 +62,17 @@ def test_the_runs_unet_goes_in_beside_the_parts(tmp_path, check_assembled):
     assert np.isfinite(pipe(radar).bev).all()
 
 
+def test_a_regressor_run_keeps_its_mode_beside_a_diffusion_models_parts(tmp_path):
+    """The same-budget regressor control gets the same parts as the diffusion run it is compared with."""
+    parts = _parts_model(tmp_path)
+    out = assemble_denoiser_run(CONFIG, DENOISER_DEFAULTS, parts, tmp_path / "out",
+                                overrides=_run(tmp_path, mode="regressor"))
+    assert json.loads((out / "pipeline_config.json").read_text())["mode"] == "regressor"
+    assert json.loads((parts / "pipeline_config.json").read_text())["mode"] == "diffusion"
+    pipe = RadarSFDPipeline.from_pretrained(out)
+    assert pipe.config.mode == "regressor" and pipe.radar_encoder is not None
+
+
 def test_parts_from_another_latent_space_or_setting_are_refused(tmp_path):
     parts = _parts_model(tmp_path)
     with pytest.raises(CheckpointError, match="latent space"):
