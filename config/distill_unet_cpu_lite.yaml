@@ -20,7 +20,7 @@ model:
   preset: cpu_lite
 training:
   batch_size: 16
-  lr: 5.0e-4
+  lr: 1.5e-4            # 5e-4 for steps 1-2,525 (validation flat from step 1,750: 0.251-0.253); lowered on resume at 2,525
   warmup_steps: 100
   max_steps: 4000
   max_minutes: 80
