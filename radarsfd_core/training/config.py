@@ -107,7 +107,10 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
     # init: fold (the teacher's decoder, its full-resolution stage folded) | levels (its levels, head random) | random
     model=dict(preset="shuffle2", init="fold", overrides={}),
     training=dict(_COMMON_TRAINING, lr=2e-4, ema_decay=0.0, autocast="none", latent_crop=[16, 32],
-                  lidar_latent_weight=1.0, predicted_latent_weight=1.0, lidar_target_weight=0.0),
+                  lidar_latent_weight=1.0, predicted_latent_weight=1.0, lidar_target_weight=0.0,
+                  # the teacher's occupied pixels (output > occupied_level) count occupied_weight times in
+                  # the distillation L1; 1 = plain L1 (train_decoder.weighted_l1 says why)
+                  occupied_weight=1.0, occupied_level=0.05),
     validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8),
 )
 

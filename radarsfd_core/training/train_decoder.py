@@ -42,7 +42,8 @@ from radarsfd_core.training.decoder_latents import DecoderLatents, build_decoder
 from radarsfd_core.training.distillation import ComponentDistiller
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
-__all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder"]
+__all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder",
+           "weighted_l1"]
 
 
 class DistillationLatents(Dataset):
@@ -62,6 +63,21 @@ class DistillationLatents(Dataset):
         if self.need_images:
             item["lidar"] = torch.from_numpy(lidar_to_target(self.source.load(i)[1], self.lidar_target))[None]
         return item
+
+
+def weighted_l1(out: torch.Tensor, target: torch.Tensor, occupied_weight: float = 1.0,
+                occupied_level: float = 0.05) -> torch.Tensor:
+    """Mean |out - target| with the target's occupied pixels (> ``occupied_level``) weighted
+    ``occupied_weight`` times. Why: the teacher's BEV is near zero almost everywhere, and plain L1
+    pulls a student whose head starts random to the median, an empty BEV (the ``shuffle4`` run
+    collapsed that way); weighting the few occupied pixels keeps them in the objective."""
+    if occupied_weight < 1.0:
+        raise ConfigError(f"training.occupied_weight must be >= 1 (1 = plain L1), got {occupied_weight}")
+    diff = (out - target).abs()
+    if occupied_weight == 1.0:
+        return diff.mean()
+    weight = 1.0 + (occupied_weight - 1.0) * (target > occupied_level).to(diff.dtype)
+    return (weight * diff).sum() / weight.sum()
 
 
 def latent_crop(gen: torch.Generator, hw: tuple[int, int], crop: list[int] | None) -> tuple[slice, slice]:
@@ -145,7 +161,7 @@ class DecoderTrainer(ComponentDistiller):
             with torch.no_grad():
                 target = decode_latent(self.teacher.vae, z)  # the teacher's own decoder, on the same crop
             out = decode_latent(self.teacher.vae, z, self.model)
-            l1 = (out - target).abs().mean()
+            l1 = weighted_l1(out, target, float(s["occupied_weight"]), float(s["occupied_level"]))
             loss = loss + weight * l1
             terms[name] = float(l1.detach())
             if kind == "lidar_z":

@@ -14,7 +14,7 @@ import torch
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.models._loading import load_diffusers_dir
 from radarsfd_core.model.models.pixel_shuffle_decoder import PixelShuffleDecoder
-from radarsfd_core.training.train_decoder import DecoderTrainer, assemble_from_run, train_decoder
+from radarsfd_core.training.train_decoder import DecoderTrainer, assemble_from_run, train_decoder, weighted_l1
 
 REPO = Path(__file__).resolve().parents[3]
 CONFIG = REPO / "config" / "train_decoder_cpu.yaml"
@@ -105,3 +105,31 @@ def test_teacher_fingerprint_follows_the_latent_not_the_threshold(tmp_path, teac
     data[-3] ^= 0x01
     weights.write_bytes(bytes(data))
     assert teacher_fingerprint(model) != before
+
+
+def test_weighted_l1_counts_the_teachers_occupied_pixels_more():
+    """A student that outputs an empty BEV loses little under plain L1 on a mostly empty target, and
+    much more once the occupied pixels are weighted: that is what keeps a random head from collapsing."""
+    target = torch.zeros(1, 1, 10, 10)
+    target[0, 0, 0, :2] = 1.0  # 2 % of the pixels occupied
+    empty = torch.zeros_like(target)
+    assert float(weighted_l1(empty, target)) == pytest.approx(0.02)  # 1 = plain L1: the mean
+    assert float(weighted_l1(empty, target, 20.0)) == pytest.approx(40 / (98 + 40))
+    off_empty = target.clone()
+    off_empty[0, 0, 5, 5] = 0.5  # an error on an empty pixel weighs 1
+    assert float(weighted_l1(off_empty, target, 20.0)) == pytest.approx(0.5 / 138)
+    with pytest.raises(ConfigError, match="occupied_weight"):
+        weighted_l1(empty, target, 0.5)
+
+
+def test_the_occupied_weight_reaches_the_training_loss(tmp_path, make_npz_pairs, teacher_dir, overrides):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    losses = {}
+    for w in (1.0, 50.0):
+        trainer = DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, occupied_weight=w,
+                                                                             occupied_level=0.5))  # the tiny teacher's BEV sits at 0.47-0.52
+        trainer.prepare()
+        modules, trainer.model = trainer.build_model()
+        batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
+        losses[w] = trainer.training_loss(batch, torch.Generator().manual_seed(0))[1]["l1_lidar"]
+    assert losses[1.0] != pytest.approx(losses[50.0], rel=1e-3)
