@@ -2,7 +2,7 @@
 # PixelShuffle(4) (no 128x256 level, no full-resolution stage). The head cannot be folded from the
 # shipped decoder, so it starts random (the two levels start as the shipped ones).
 # Measured: with this plain L1 loss it collapses to an almost empty BEV within 250 steps (validation
-# CD 2.35, docs/inference.md#a-cheaper-decoder); it needs a loss that weights occupied pixels.
+# CD 2.35, docs/inference.md#a-cheaper-decoder); train_decoder_cpu_x4_weighted*.yaml weight the occupied pixels.
 #   radarsfd train-decoder --config config/train_decoder_cpu_x4.yaml [--resume]   # -> runs/decoder_cpu_x4/best
 base: train_decoder_cpu.yaml
 run_dir: runs/decoder_cpu_x4
