@@ -62,10 +62,10 @@ def check_assembled() -> Callable[[Path, str, dict], None]:
     return check_assembled_model
 
 
-def save_tiny_teacher(folder: Path, *, decoder: bool = False, radar_encoder: bool = False) -> Path:
+def save_tiny_teacher(folder: Path, *, decoder: bool = False, radar_encoder: bool = False, **pipeline) -> Path:
     """A tiny single-step teacher in ``folder/teacher``, optionally with the distilled decoder and radar
-    encoder components the shipped default carries. Its BEV sits mid-range, so thresholds pick points
-    and distillation targets vary."""
+    encoder components the shipped default carries; ``pipeline``: further settings of its pipeline
+    config (calibrations). Its BEV sits mid-range, so thresholds pick points and distillation targets vary."""
     import torch
 
     from radarsfd_core.model.models.pixel_shuffle_decoder import build_decoder
@@ -73,7 +73,7 @@ def save_tiny_teacher(folder: Path, *, decoder: bool = False, radar_encoder: boo
     from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
     from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 
-    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero")
+    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero", **pipeline)
     if not (decoder or radar_encoder):
         with torch.no_grad():
             pipe.vae.decoder.layers[-1].bias.fill_(0.5)

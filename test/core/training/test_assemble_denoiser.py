@@ -13,8 +13,6 @@ import torch
 from safetensors.torch import load_file
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.model.models.pixel_shuffle_decoder import build_decoder
-from radarsfd_core.model.models.pixel_unshuffle_encoder import ENCODER_PRESETS, PixelUnshuffleEncoder
 from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 from radarsfd_core.training.assemble import assemble_denoiser_run
@@ -25,15 +23,10 @@ CONFIG = REPO / "config" / "train_debug.yaml"
 RUN_VAL = {"cd_mean": 0.3, "cd_median": 0.25, "mhd_mean": 0.2, "mhd_median": 0.15, "n_frames": 2, "threshold": 0.3}
 
 
-def _parts_model(tmp_path: Path) -> Path:
+@pytest.fixture
+def parts(tmp_path, tiny_teacher) -> Path:
     """A tiny single-step model with a decoder and a radar encoder, and calibrations of its own."""
-    pipe = make_tiny_pipeline(seed=2, prediction_type="sample", init_noise="zero", point_thresholds={"1x4": 0.2})
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(5)
-        decoder = build_decoder("tiny")
-        encoder = PixelUnshuffleEncoder.from_tiny_encoder(pipe.vae, **ENCODER_PRESETS["tiny"])
-    pipe = RadarSFDPipeline(pipe.vae, pipe.unet, pipe.scheduler, pipe.config, decoder=decoder, radar_encoder=encoder)
-    return pipe.save_pretrained(tmp_path / "parts")
+    return tiny_teacher(tmp_path / "parts", decoder=True, radar_encoder=True, point_thresholds={"1x4": 0.2})
 
 
 def _run(tmp_path: Path, vae_seed: int = 2, **config) -> dict:
@@ -45,8 +38,7 @@ def _run(tmp_path: Path, vae_seed: int = 2, **config) -> dict:
     return {"run_dir": str(tmp_path / "run")}
 
 
-def test_the_runs_unet_goes_in_beside_the_parts(tmp_path, check_assembled):
-    parts = _parts_model(tmp_path)
+def test_the_runs_unet_goes_in_beside_the_parts(tmp_path, parts, check_assembled):
     out = assemble_denoiser_run(CONFIG, DENOISER_DEFAULTS, parts, tmp_path / "out", overrides=_run(tmp_path))
     run_unet = load_file(str(tmp_path / "run" / "best" / "unet" / "diffusion_pytorch_model.safetensors"))
     got_unet = load_file(str(out / "unet" / "diffusion_pytorch_model.safetensors"))
@@ -62,9 +54,8 @@ def test_the_runs_unet_goes_in_beside_the_parts(tmp_path, check_assembled):
     assert np.isfinite(pipe(radar).bev).all()
 
 
-def test_a_regressor_run_keeps_its_mode_beside_a_diffusion_models_parts(tmp_path):
+def test_a_regressor_run_keeps_its_mode_beside_a_diffusion_models_parts(tmp_path, parts):
     """The same-budget regressor control gets the same parts as the diffusion run it is compared with."""
-    parts = _parts_model(tmp_path)
     out = assemble_denoiser_run(CONFIG, DENOISER_DEFAULTS, parts, tmp_path / "out",
                                 overrides=_run(tmp_path, mode="regressor"))
     assert json.loads((out / "pipeline_config.json").read_text())["mode"] == "regressor"
@@ -73,8 +64,7 @@ def test_a_regressor_run_keeps_its_mode_beside_a_diffusion_models_parts(tmp_path
     assert pipe.config.mode == "regressor" and pipe.radar_encoder is not None
 
 
-def test_parts_from_another_latent_space_or_setting_are_refused(tmp_path):
-    parts = _parts_model(tmp_path)
+def test_parts_from_another_latent_space_or_setting_are_refused(tmp_path, parts):
     with pytest.raises(CheckpointError, match="latent space"):
         assemble_denoiser_run(CONFIG, DENOISER_DEFAULTS, parts, tmp_path / "a", overrides=_run(tmp_path, vae_seed=3))
     with pytest.raises(ConfigError, match="alignment"):
@@ -83,7 +73,7 @@ def test_parts_from_another_latent_space_or_setting_are_refused(tmp_path):
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
-def test_assembling_before_training_is_a_clear_error(tmp_path):
+def test_assembling_before_training_is_a_clear_error(tmp_path, parts):
     with pytest.raises(CheckpointError, match="train first"):
-        assemble_denoiser_run(CONFIG, DENOISER_DEFAULTS, _parts_model(tmp_path), tmp_path / "out",
+        assemble_denoiser_run(CONFIG, DENOISER_DEFAULTS, parts, tmp_path / "out",
                               overrides={"run_dir": str(tmp_path / "nothing")})

@@ -33,7 +33,8 @@ def teacher_dir(tmp_path_factory, tiny_teacher) -> Path:
 def overrides(tmp_path, distill_overrides) -> Callable[..., dict]:
     """``overrides(pairs, teacher, **training)``: this config's test overrides."""
     def make(pairs: Path, teacher: Path, **training) -> dict:
-        return distill_overrides(tmp_path, pairs, teacher, {"preset": "tiny", "overrides": STUDENT}, batch_size=4, **training)
+        return distill_overrides(tmp_path, pairs, teacher, {"preset": "tiny", "overrides": STUDENT}, batch_size=4,
+                                 **training)
     return make
 
 

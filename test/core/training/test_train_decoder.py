@@ -126,8 +126,9 @@ def test_the_occupied_weight_reaches_the_training_loss(tmp_path, make_npz_pairs,
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     losses = {}
     for w in (1.0, 50.0):
-        trainer = DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, occupied_weight=w,
-                                                                             occupied_level=0.5))  # the tiny teacher's BEV sits at 0.47-0.52
+        # occupied_level 0.5: the tiny teacher's BEV sits at 0.47-0.52, so part of it counts as occupied
+        over = overrides(pairs, teacher_dir, occupied_weight=w, occupied_level=0.5)
+        trainer = DecoderTrainer(CONFIG, progress=False, overrides=over)
         trainer.prepare()
         modules, trainer.model = trainer.build_model()
         batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
