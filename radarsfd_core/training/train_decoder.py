@@ -65,14 +65,19 @@ class DistillationLatents(Dataset):
         return item
 
 
+def check_occupied_weight(occupied_weight: float) -> None:
+    """``training.occupied_weight`` counts occupied pixels more, never less: >= 1 (1 = plain L1)."""
+    if occupied_weight < 1.0:
+        raise ConfigError(f"training.occupied_weight must be >= 1 (1 = plain L1), got {occupied_weight}")
+
+
 def weighted_l1(out: torch.Tensor, target: torch.Tensor, occupied_weight: float = 1.0,
                 occupied_level: float = 0.05) -> torch.Tensor:
     """Mean |out - target| with the target's occupied pixels (> ``occupied_level``) weighted
     ``occupied_weight`` times. Why: the teacher's BEV is near zero almost everywhere, and plain L1
     pulls a student whose head starts random to the median, an empty BEV (the ``shuffle4`` run
     collapsed that way); weighting the few occupied pixels keeps them in the objective."""
-    if occupied_weight < 1.0:
-        raise ConfigError(f"training.occupied_weight must be >= 1 (1 = plain L1), got {occupied_weight}")
+    check_occupied_weight(occupied_weight)
     diff = (out - target).abs()
     if occupied_weight == 1.0:
         return diff.mean()
@@ -101,6 +106,7 @@ class DecoderTrainer(ComponentDistiller):
     def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
                  overrides: dict[str, Any] | None = None, build_cache_only: bool = False):
         super().__init__(config_path, resume, progress, overrides)
+        check_occupied_weight(float(self.settings["occupied_weight"]))  # at start, not after the latents are built
         self.build_cache_only = build_cache_only
         self.val_gts = None
 

@@ -134,3 +134,5 @@ def test_the_occupied_weight_reaches_the_training_loss(tmp_path, make_npz_pairs,
         batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
         losses[w] = trainer.training_loss(batch, torch.Generator().manual_seed(0))[1]["l1_lidar"]
     assert losses[1.0] != pytest.approx(losses[50.0], rel=1e-3)
+    with pytest.raises(ConfigError, match="occupied_weight"):  # named when the trainer starts
+        DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, occupied_weight=0.5))
