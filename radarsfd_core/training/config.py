@@ -104,8 +104,9 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
     data=dict(_COMMON_DATA),
     teacher=dict(path="models/radarsfd-cpu-s"),  # pipeline dir: its vae decoder is distilled, vae + U-Net stay frozen
     decoder_latents=dict(dir="cache/decoder_latents", batch_size=8),
-    # init: fold (the teacher's decoder, its full-resolution stage folded) | levels (its levels, head random) | random
-    model=dict(preset="shuffle2", init="fold", overrides={}),
+    # init: fold (the teacher's decoder, its full-resolution stage folded) | levels (its levels, head random)
+    # | pretrained (a trained student of the same preset, pretrained_path: a decoder dir) | random
+    model=dict(preset="shuffle2", init="fold", pretrained_path=None, overrides={}),
     training=dict(_COMMON_TRAINING, lr=2e-4, ema_decay=0.0, autocast="none", latent_crop=[16, 32],
                   lidar_latent_weight=1.0, predicted_latent_weight=1.0, lidar_target_weight=0.0,
                   # the teacher's occupied pixels (output > occupied_level) count occupied_weight times in

@@ -65,6 +65,25 @@ class DistillationLatents(Dataset):
         return item
 
 
+def load_pretrained_student(path: str | Path | None, preset_config: dict[str, Any]) -> PixelShuffleDecoder:
+    """A trained student to continue from (a new loss weight or lr needs a new run, not ``--resume``);
+    its architecture must be the configured preset's, so the run's name says what it trains."""
+    if path is None:
+        raise ConfigError("model.pretrained_path: required when model.init is 'pretrained'")
+    folder = Path(path)
+    if not (folder / "config.json").is_file():
+        raise ConfigError(f"model.pretrained_path: {folder} is not a decoder directory (no config.json)")
+    student = PixelShuffleDecoder.from_pretrained(str(folder), use_safetensors=True, local_files_only=True)
+    differing = sorted(k for k, v in preset_config.items() if _as_plain(student.config.get(k)) != _as_plain(v))
+    if differing:
+        raise ConfigError(f"model.pretrained_path: {folder} is not the configured preset; it differs in {differing}")
+    return student
+
+
+def _as_plain(value: Any) -> Any:
+    return list(value) if isinstance(value, (list, tuple)) else value
+
+
 def check_occupied_weight(occupied_weight: float) -> None:
     """``training.occupied_weight`` counts occupied pixels more, never less: >= 1 (1 = plain L1)."""
     if occupied_weight < 1.0:
@@ -143,10 +162,13 @@ class DecoderTrainer(ComponentDistiller):
             student = PixelShuffleDecoder.from_tiny_decoder(self.teacher.vae, **kwargs)
         elif mcfg["init"] == "levels":
             student = PixelShuffleDecoder.from_tiny_levels(self.teacher.vae, **kwargs)
+        elif mcfg["init"] == "pretrained":
+            student = load_pretrained_student(mcfg.get("pretrained_path"), kwargs)
         elif mcfg["init"] == "random":
             student = build_decoder(mcfg["preset"], **mcfg["overrides"])
         else:
-            raise ConfigError(f"model.init: expected 'fold', 'levels' or 'random', got {mcfg['init']!r}")
+            raise ConfigError(
+                f"model.init: expected 'fold', 'levels', 'pretrained' or 'random', got {mcfg['init']!r}")
         check_decoder_fits(student, self.teacher.vae)
         student.to(self.device, memory_format=self.memory_format).train()
         return {"decoder": student}, student

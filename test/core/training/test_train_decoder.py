@@ -136,3 +136,25 @@ def test_the_occupied_weight_reaches_the_training_loss(tmp_path, make_npz_pairs,
     assert losses[1.0] != pytest.approx(losses[50.0], rel=1e-3)
     with pytest.raises(ConfigError, match="occupied_weight"):  # named when the trainer starts
         DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, occupied_weight=0.5))
+
+
+def test_a_run_continues_from_a_trained_student_of_the_same_preset(tmp_path, make_npz_pairs, teacher_dir, overrides):
+    """``init: pretrained`` starts a new run (new loss weight, new lr) from another run's best student."""
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    over = overrides(pairs, teacher_dir)
+    train_decoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
+    best = tmp_path / "run" / "best"
+    trained = load_diffusers_dir(PixelShuffleDecoder, best, "decoder").state_dict()
+    folded = DecoderTrainer(CONFIG, progress=False, overrides=over).build_model()[1].state_dict()
+    assert any(not torch.equal(trained[k], folded[k]) for k in trained)  # two steps moved the weights
+
+    cont = dict(over, run_dir=str(tmp_path / "run2"), model=dict(over["model"], init="pretrained", pretrained_path=str(best)))
+    started = DecoderTrainer(CONFIG, progress=False, overrides=cont).build_model()[1].state_dict()
+    assert all(torch.equal(started[k], trained[k]) for k in trained)
+
+    other = dict(cont, model=dict(cont["model"], overrides={"num_blocks": [1, 1]}))
+    with pytest.raises(ConfigError, match="num_blocks"):
+        DecoderTrainer(CONFIG, progress=False, overrides=other).build_model()
+    missing = dict(cont, model=dict(cont["model"], pretrained_path=str(tmp_path / "nowhere")))
+    with pytest.raises(ConfigError, match="not a decoder directory"):
+        DecoderTrainer(CONFIG, progress=False, overrides=missing).build_model()
