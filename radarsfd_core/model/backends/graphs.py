@@ -46,6 +46,7 @@ __all__ = [
     "MANIFEST_FORMAT",
     "MANIFEST_NAME",
     "GraphManifest",
+    "ensemble_mean_std",
     "export_graphs",
     "graph_sources",
     "verify_graphs",
@@ -204,6 +205,21 @@ def _point_initializers_at_weights(model: Any, model_dir: Path) -> None:
         init.data_location = TensorProto.EXTERNAL
 
 
+def ensemble_mean_std(bev: Any) -> tuple[Any, Any]:
+    """Mean and population std over the samples axis of ``bev [B,K,H,W]``, as two batched MatMuls
+    with weights 1/K: ONNX Runtime's CPU ReduceMean over a middle axis took 6.7 ms on a 256 x 512
+    BEV at K = 1 (one thread), the MatMul 0.6 ms, with identical results (docs/inference.md, Speed)."""
+    import torch
+
+    b, k, h, w = bev.shape
+    flat = bev.reshape(b, k, h * w)
+    weights = torch.ones_like(flat[:, :, :1]).transpose(1, 2) / k  # [B,1,K]
+    mean = torch.matmul(weights, flat)  # [B,1,HW]
+    centred = flat - mean
+    var = torch.matmul(weights, centred * centred)
+    return mean.reshape(b, h, w), var.sqrt().reshape(b, h, w)
+
+
 def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str], dict[str, dict[int, str]]]]:
     """The four traced modules with example inputs, names and dynamic axes.
 
@@ -257,7 +273,7 @@ def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str
             out = denoise(self.unet, x, t_single.reshape(1), rz, None)
             x0 = pipe.scheduler.step(out, t_single, x, eta=0.0).pred_original_sample
             bev = decode_latent(self.vae, x0, self.decoder).clamp(0, 1).reshape(b, k, 256, 512)
-            return bev.mean(dim=1), bev.std(dim=1, unbiased=False)
+            return ensemble_mean_std(bev)
 
     radar = torch.rand(1, 1, 256, 64)
     z = torch.randn(2, 4, *hw)

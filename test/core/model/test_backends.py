@@ -119,6 +119,31 @@ def test_exported_tiny_pipeline_matches_torch(tiny_dir):
     assert single.bev.shape == (256, 512) and single.spread.shape == (256, 512)
 
 
+def test_the_graphs_ensemble_mean_and_spread_are_numpys_for_any_k(tmp_path):
+    """The single-step graph's mean / std over the samples (two MatMuls, not ReduceMean), traced at K = 2
+    and run in ONNX Runtime at K = 1 and 3, against numpy's."""
+    import onnxruntime as ort
+
+    from radarsfd_core.model.backends.graphs import ensemble_mean_std
+
+    class Reduce(torch.nn.Module):
+        def forward(self, bev):
+            return ensemble_mean_std(bev)
+
+    path = tmp_path / "mean_std.onnx"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(Reduce(), (torch.rand(1, 2, 8, 16),), str(path), input_names=["bev"],
+                          output_names=["mean", "std"], dynamic_axes={"bev": {0: "b", 1: "k"}}, dynamo=False)
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(0)
+    for b, k in ((1, 1), (2, 3)):
+        bev = rng.random((b, k, 8, 16), dtype=np.float32)
+        mean, std = session.run(None, {"bev": bev})
+        np.testing.assert_allclose(mean, bev.mean(axis=1), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(std, bev.std(axis=1), rtol=1e-4, atol=1e-6)
+
+
 def test_manifest_records_weights_and_graphs(tiny_dir):
     manifest = json.loads((tiny_dir / MANIFEST_NAME).read_text())
     assert set(manifest["graphs"]) == set(GRAPH_FILES)
