@@ -31,12 +31,16 @@ def add_training_arguments(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
 
 
-def add_assemble_arguments(parser: argparse.ArgumentParser, part: str) -> None:
-    """``--assemble DIR`` / ``--threshold`` of the training commands (``part``: the trained component)."""
+def add_assemble_arguments(parser: argparse.ArgumentParser, part: str, parts_help: str | None = None) -> None:
+    """``--assemble DIR`` / ``--threshold`` / ``--parts-from MODEL`` of the training commands (``part``:
+    the trained component)."""
     parser.add_argument("--assemble", metavar="DIR", default=None,
                         help=f"instead of training: write model directory DIR with RUN_DIR/best's {part}, exported")
     parser.add_argument("--threshold", type=float, default=None,
                         help="with --assemble: point threshold (default: RUN_DIR/best's validation threshold)")
+    parser.add_argument("--parts-from", metavar="MODEL", default=None,
+                        help=parts_help or f"with --assemble: put the {part} into MODEL's other parts instead of the "
+                        "teacher's (MODEL must have the teacher's vae; calibrate the result)")
 
 
 def run_distillation(args: argparse.Namespace, train: Callable[..., dict], assemble: Callable[..., Path],
@@ -44,8 +48,11 @@ def run_distillation(args: argparse.Namespace, train: Callable[..., dict], assem
     """The body of the distillation commands: ``--assemble DIR`` writes the model directory with
     ``assemble``, else ``train`` runs (or resumes) the config; either prints its result as JSON."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.parts_from and not args.assemble:
+        raise SystemExit("--parts-from MODEL needs --assemble DIR")
     if args.assemble:
-        out = assemble(args.config, args.assemble, args.threshold, overrides=overrides_from(args))
+        out = assemble(args.config, args.assemble, args.threshold, overrides=overrides_from(args),
+                       parts_from=args.parts_from)
         print(json.dumps({"model_dir": str(out)}))
         return 0
     summary = train(args.config, resume=args.resume, progress=not args.no_progress, overrides=overrides_from(args),
@@ -57,9 +64,8 @@ def run_distillation(args: argparse.Namespace, train: Callable[..., dict], assem
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_training_arguments(parser, "training")
     parser.add_argument("--build-cache-only", action="store_true", help="encode the latent cache and exit")
-    add_assemble_arguments(parser, "U-Net")
-    parser.add_argument("--parts-from", metavar="MODEL", default=None,
-                        help="with --assemble: the model directory whose other parts (decoder, radar encoder) go with it")
+    add_assemble_arguments(parser, "U-Net", parts_help="with --assemble: the model directory whose other parts "
+                           "(decoder, radar encoder) go with it")
 
 
 def overrides_from(args: argparse.Namespace) -> dict:

@@ -3,11 +3,13 @@
     radarsfd train-decoder --config config/train_decoder_cpu.yaml [--resume]      # -> RUN_DIR/best
     radarsfd train-decoder --config config/train_decoder_cpu.yaml --build-cache-only
     radarsfd train-decoder --config config/train_decoder_cpu.yaml --assemble models/NEW [--threshold T]
+    radarsfd train-decoder --config CONFIG --assemble models/NEW --parts-from models/radarsfd-cpu-lite
 
 The teacher (``teacher.path``) stays frozen: its encoder and U-Net define the latents, its decoder
 is the target. ``--assemble DIR`` writes a model directory from the teacher and ``RUN_DIR/best``
 (the new ``decoder/`` component, the best validation threshold unless ``--threshold`` is given) and
-exports its ONNX graphs.
+exports its ONNX graphs. With ``--parts-from MODEL`` the decoder goes into MODEL's parts instead
+(MODEL must carry the teacher's vae); calibrate the result, its threshold is the run's.
 """
 
 from __future__ import annotations

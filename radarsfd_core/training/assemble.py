@@ -68,8 +68,8 @@ def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Modul
         if dropped:
             log.warning("assemble: %s's calibrations for %s were fitted on its own outputs and are not copied; "
                         "re-run radarsfd calibrate-threshold / calibrate-confidence on %s", teacher_dir, dropped, out_dir)
-        new_info = dict(config.info, **{name: dict(info or {}, source=_reference(source_dir),
-                                                   teacher=_reference(teacher_dir))})
+        new_info = dict(config.info, **{name: dict(dict(source=_reference(source_dir), teacher=_reference(teacher_dir)),
+                                                   **(info or {}))})
         config = replace(config, **(settings or {}), info=new_info, point_thresholds={}, confidence_maps={},
                          point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
         write_pipeline_config(out_dir, config)
@@ -86,10 +86,16 @@ def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Modul
 
 def assemble_from_run(config_path: str | Path, defaults: dict[str, Any], name: str, module_cls: type,
                       command: str, out_dir: str | Path, threshold: float | None = None,
-                      overrides: dict[str, Any] | None = None, export: bool = True) -> Path:
+                      overrides: dict[str, Any] | None = None, export: bool = True,
+                      parts_from: str | Path | None = None) -> Path:
     """:func:`assemble_with_component` of a distillation config's teacher and its ``RUN_DIR/best``
     (loaded as ``module_cls``), at the best validation threshold unless ``threshold`` is given.
-    ``command`` (``train-decoder``) names the training command in the error for an untrained run."""
+    ``command`` (``train-decoder``) names the training command in the error for an untrained run.
+
+    ``parts_from``: put the component into that model directory's components instead of the
+    teacher's (a decoder distilled against one model, shipped with another's smaller U-Net). It must
+    share the teacher's frozen vae (same tensors), the latent space the component was trained in; the
+    run's validation used the teacher's other parts, so validate and calibrate the result."""
     config = load_config(config_path, defaults)
     config = deep_merge(config, overrides) if overrides else config
     best = Path(config["run_dir"]) / "best"
@@ -101,8 +107,23 @@ def assemble_from_run(config_path: str | Path, defaults: dict[str, Any], name: s
                 val={k: scores[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold", "n_frames")},
                 teacher_val=scores.get("teacher"))
     module = module_cls.from_pretrained(str(best), use_safetensors=True, local_files_only=True)
-    return assemble_with_component(config["teacher"]["path"], name, module, best, out_dir,
+    target = Path(config["teacher"]["path"])
+    if parts_from is not None:
+        target = Path(parts_from)
+        check_same_vae(Path(config["teacher"]["path"]), target)
+        info.update(teacher=_reference(Path(config["teacher"]["path"])), parts_from=_reference(target))
+    return assemble_with_component(target, name, module, best, out_dir,
                                    scores["threshold"] if threshold is None else threshold, info, export)
+
+
+def check_same_vae(teacher: Path, other: Path) -> None:
+    """A distilled component only works where the teacher's frozen autoencoder defines the latent."""
+    weights = Path("vae") / "diffusion_pytorch_model.safetensors"
+    if not (other / "pipeline_config.json").is_file():
+        raise ConfigError(f"assemble: --parts-from {other} is not a model directory (no pipeline_config.json)")
+    if not (other / weights).is_file() or not _same_tensors(teacher / weights, other / weights):
+        raise CheckpointError(f"assemble: {other}'s vae is not the teacher {teacher}'s; a component distilled "
+                              "against that teacher's latent does not fit it")
 
 
 #: pipeline settings a denoiser run and the model lending it parts must share (``mode``, diffusion or

@@ -145,8 +145,9 @@ def distill_unet(config_path: str | Path, resume: bool = False, progress: bool =
 
 
 def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: float | None = None,
-                      overrides: dict[str, Any] | None = None, export: bool = True) -> Path:
+                      overrides: dict[str, Any] | None = None, export: bool = True,
+                      parts_from: str | Path | None = None) -> Path:
     """A model directory = the config's teacher with ``RUN_DIR/best`` as its ``unet/`` (the best
     validation threshold unless ``threshold`` is given), its ONNX graphs exported."""
     return assemble_run(config_path, UNET_DISTILL_DEFAULTS, "unet", UNet2DConditionModel, "distill-unet",
-                        out_dir, threshold, overrides, export)
+                        out_dir, threshold, overrides, export, parts_from=parts_from)

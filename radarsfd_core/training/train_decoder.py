@@ -234,10 +234,11 @@ def train_decoder(config_path: str | Path, resume: bool = False, progress: bool 
 
 
 def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: float | None = None,
-                      overrides: dict[str, Any] | None = None) -> Path:
+                      overrides: dict[str, Any] | None = None, export: bool = True,
+                      parts_from: str | Path | None = None) -> Path:
     """:func:`assemble_model_dir` of a config's teacher and ``RUN_DIR/best`` (its validation threshold by default)."""
     return assemble_run(config_path, DECODER_DEFAULTS, "decoder", PixelShuffleDecoder, "train-decoder", out_dir,
-                        threshold, overrides)
+                        threshold, overrides, export, parts_from=parts_from)
 
 
 def assemble_model_dir(teacher_dir: str | Path, decoder_dir: str | Path, out_dir: str | Path,

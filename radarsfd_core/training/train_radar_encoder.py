@@ -115,8 +115,9 @@ def train_radar_encoder(config_path: str | Path, resume: bool = False, progress:
 
 
 def assemble_from_run(config_path: str | Path, out_dir: str | Path, threshold: float | None = None,
-                      overrides: dict[str, Any] | None = None, export: bool = True) -> Path:
+                      overrides: dict[str, Any] | None = None, export: bool = True,
+                      parts_from: str | Path | None = None) -> Path:
     """A model directory = the config's teacher + ``RUN_DIR/best`` as ``radar_encoder/`` (the best
     validation threshold unless ``threshold`` is given), its ONNX graphs exported."""
     return assemble_run(config_path, RADAR_ENCODER_DEFAULTS, "radar_encoder", PixelUnshuffleEncoder,
-                        "train-radar-encoder", out_dir, threshold, overrides, export)
+                        "train-radar-encoder", out_dir, threshold, overrides, export, parts_from=parts_from)

@@ -158,3 +158,36 @@ def test_a_run_continues_from_a_trained_student_of_the_same_preset(tmp_path, mak
     missing = dict(cont, model=dict(cont["model"], pretrained_path=str(tmp_path / "nowhere")))
     with pytest.raises(ConfigError, match="not a decoder directory"):
         DecoderTrainer(CONFIG, progress=False, overrides=missing).build_model()
+
+
+def test_assemble_puts_the_decoder_into_another_models_parts(tmp_path, make_npz_pairs, teacher_dir, overrides):
+    """``--parts-from MODEL``: the decoder distilled against the teacher ships with MODEL's radar encoder and
+    U-Net, which share the teacher's vae; a model with another vae is refused and nothing is written."""
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
+    from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
+
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    over = overrides(pairs, teacher_dir)
+    train_decoder(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
+    from radarsfd_core.model.models.pixel_unshuffle_encoder import ENCODER_PRESETS, PixelUnshuffleEncoder
+    from radarsfd_core.model.models.unet import build_unet
+
+    teacher = RadarSFDPipeline.from_pretrained(teacher_dir)  # another U-Net and a radar encoder on the same vae
+    parts = RadarSFDPipeline(teacher.vae, build_unet("tiny", init="random", seed=9), teacher.scheduler, teacher.config,
+                             radar_encoder=PixelUnshuffleEncoder.from_tiny_encoder(teacher.vae, **ENCODER_PRESETS["tiny"]),
+                             ).save_pretrained(tmp_path / "parts")
+    out = assemble_from_run(CONFIG, tmp_path / "out", overrides=over, parts_from=parts)
+    pipe = RadarSFDPipeline.from_pretrained(out)
+    assert pipe.radar_encoder is not None and (out / "single_step.onnx").is_file()
+    for comp in ("radar_encoder", "unet"):
+        assert (out / comp / "diffusion_pytorch_model.safetensors").read_bytes() == \
+            (parts / comp / "diffusion_pytorch_model.safetensors").read_bytes()
+    assert (out / "decoder" / "diffusion_pytorch_model.safetensors").read_bytes() == \
+        (tmp_path / "run" / "best" / "diffusion_pytorch_model.safetensors").read_bytes()
+    info = json.loads((out / "pipeline_config.json").read_text())["info"]["decoder"]
+    assert info["parts_from"].endswith("parts") and info["teacher"].endswith(teacher_dir.name)
+
+    other_vae = make_tiny_pipeline(seed=3, prediction_type="sample", init_noise="zero").save_pretrained(tmp_path / "other")
+    with pytest.raises(CheckpointError, match="vae is not the teacher"):
+        assemble_from_run(CONFIG, tmp_path / "out2", overrides=over, parts_from=other_vae)
+    assert not (tmp_path / "out2").exists()
