@@ -83,7 +83,7 @@ DENOISER_DEFAULTS: dict[str, Any] = dict(
     pixel_loss=dict(weight=1.0, l1=1.0, ssim=0.0, lpips=0.0, bce=0.0, dice=0.0, pos_weight=1.0,
                     lpips_vgg_weights=None, lpips_lin_weights=None),
     inference=dict(num_inference_steps=1, ensemble_size=1, init_noise="zero"),
-    validation=dict(thresholds=[0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], batch_size=8),
+    validation=dict(thresholds=[0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], batch_size=8, criterion="cd"),
 )
 
 AE_DEFAULTS: dict[str, Any] = dict(
@@ -95,7 +95,7 @@ AE_DEFAULTS: dict[str, Any] = dict(
                   latent_l2=1e-4),
     pixel_loss=dict(weight=1.0, l1=1.0, ssim=0.0, lpips=0.0, bce=0.0, dice=0.1, pos_weight=5.0,
                     lpips_vgg_weights=None, lpips_lin_weights=None),
-    validation=dict(thresholds=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], batch_size=4),
+    validation=dict(thresholds=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], batch_size=4, criterion="cd"),
 )
 
 DECODER_DEFAULTS: dict[str, Any] = dict(
@@ -112,7 +112,7 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
                   # the teacher's occupied pixels (output > occupied_level) count occupied_weight times in
                   # the distillation L1; 1 = plain L1 (train_decoder.weighted_l1 says why)
                   occupied_weight=1.0, occupied_level=0.05),
-    validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8),
+    validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8, criterion="cd"),
 )
 
 
@@ -125,7 +125,7 @@ RADAR_ENCODER_DEFAULTS: dict[str, Any] = dict(
     model=dict(preset="unshuffle2_lite", init="levels", overrides={}),
     training=dict(_COMMON_TRAINING, batch_size=16, lr=3e-4, warmup_steps=100, ema_decay=0.0, autocast="none",
                   latent_weight=1.0, predicted_latent_weight=1.0),
-    validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8),
+    validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8, criterion="cd"),
 )
 
 UNET_DISTILL_DEFAULTS: dict[str, Any] = dict(
@@ -136,7 +136,7 @@ UNET_DISTILL_DEFAULTS: dict[str, Any] = dict(
     model=dict(preset="cpu_lite", overrides={}),  # the student, random init
     training=dict(_COMMON_TRAINING, batch_size=16, lr=5e-4, warmup_steps=100, ema_decay=0.995, autocast="none",
                   one_step_fraction=0.5, noisy_timesteps=[999, 749, 499, 249]),
-    validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8),
+    validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8, criterion="cd"),
 )
 
 def deep_merge(base: dict[str, Any], over: dict[str, Any], where: str = "", strict: bool = True) -> dict[str, Any]:

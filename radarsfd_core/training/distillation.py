@@ -109,7 +109,7 @@ class ComponentDistiller(Trainer):
         pipe = self.pipeline_with(student)
         vcfg = self.config["validation"]
         return validate(lambda radar: pipe(radar, steps=1, samples=1, seed=0).bev, self.val_pairs,
-                        vcfg["thresholds"], int(vcfg["batch_size"]))
+                        vcfg["thresholds"], int(vcfg["batch_size"]), criterion=vcfg["criterion"])
 
     def run_validation(self) -> tuple[ValResult, nn.Module]:
         student = self.ema_copies()[self.component]

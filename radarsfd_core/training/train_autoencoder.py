@@ -102,7 +102,8 @@ class AutoencoderTrainer(Trainer):
             return y.float().clamp(0, 1)[:, 0].cpu().numpy()
 
         result = validate(reconstruct, self.val_pairs, self.config["validation"]["thresholds"],
-                          self.config["validation"]["batch_size"], target="lidar_recon")
+                          self.config["validation"]["batch_size"], target="lidar_recon",
+                          criterion=self.config["validation"]["criterion"])
         return result, vae
 
     def save_best(self, vae: nn.Module, result: ValResult) -> None:

@@ -222,7 +222,8 @@ class DecoderTrainer(ComponentDistiller):
             z = torch.from_numpy(np.asarray(pred[s:s + batch], dtype=np.float32)).to(self.device)
             z = z.contiguous(memory_format=self.memory_format)
             bevs.extend(decode_latent(self.teacher.vae, z, decoder).float().clamp(0, 1)[:, 0].cpu().numpy())
-        result = score_thresholds(bevs, self.val_gts, self.config["validation"]["thresholds"])
+        result = score_thresholds(bevs, self.val_gts, self.config["validation"]["thresholds"],
+                                  self.config["validation"]["criterion"])
         result["n_frames"] = len(bevs)
         return result
 

@@ -278,7 +278,8 @@ class DenoiserTrainer(Trainer):
         pipeline = self.ema_pipeline()
         steps = self.config["inference"]["num_inference_steps"]
         result = validate(lambda radar: np.atleast_3d(pipeline(radar, steps=steps, samples=1, seed=0).bev).reshape(-1, 256, 512),
-                          self.val_pairs, self.config["validation"]["thresholds"], self.config["validation"]["batch_size"])
+                          self.val_pairs, self.config["validation"]["thresholds"], self.config["validation"]["batch_size"],
+                          criterion=self.config["validation"]["criterion"])
         return result, pipeline
 
     def save_best(self, pipeline: RadarSFDPipeline, result: ValResult) -> None:

@@ -31,6 +31,7 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from radarsfd_core.errors import ConfigError
+from radarsfd_core.eval.threshold_calibration import CRITERIA
 from radarsfd_core.training.checkpoint import (
     latest_checkpoint, load_checkpoint, module_tensors, save_checkpoint, tensors_sha256,
 )
@@ -59,14 +60,15 @@ class Trainer:
     #: tqdm label and the loss terms shown on the bar
     progress_label = "training"
     progress_fields: tuple[str, ...] = ("loss",)
-    #: the validation figure that decides "best" (lower is better); kept as ``best_cd`` in state.json
-    best_metric = "cd_mean"
 
     def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
                  overrides: dict[str, Any] | None = None):
         config = load_config(config_path, self.defaults)
         self.config = deep_merge(config, overrides) if overrides else config
         self.settings: dict[str, Any] = self.config["training"]
+        if self.config["validation"]["criterion"] not in CRITERIA:  # named before any data is read
+            raise ConfigError(f"validation.criterion: expected one of {sorted(CRITERIA)}, "
+                              f"got {self.config['validation']['criterion']!r}")
         self.ranks = setup_distributed()
         self.device = resolve_device(self.settings["device"])
         if self.settings["threads"] and self.device.type == "cpu":
@@ -230,7 +232,7 @@ class Trainer:
                    f"(median {result['cd_median']:.4f}/{result['mhd_median']:.4f}, thr {result['threshold']}, "
                    f"{result['n_frames']} frames)")
         (bar.write if bar is not None else log.info)(message)
-        score = float(result[self.best_metric])
+        score = float(CRITERIA[self.config["validation"]["criterion"]](result))
         if score < self.best_score:
             self.best_score = score
             self.save_best(artefact, result)

@@ -2,7 +2,9 @@
 
 A predicted BEV (float 0..1) becomes the uint8 image ``255 * (bev > threshold)`` and is scored
 against the raw lidar PNG with :func:`radarsfd_core.eval.metrics.score_polar_pair`; the threshold with
-the lowest mean Chamfer distance is the one stored as the pipeline's ``point_threshold``.
+the lowest mean Chamfer distance (``validation.criterion: cd``, the default) or the lowest sum of
+the CD and MHD means (``cd+mhd``) is the one stored as the pipeline's ``point_threshold``, and the
+same figure decides a run's best checkpoint.
 """
 
 from __future__ import annotations
@@ -18,21 +20,23 @@ __all__ = ["ValResult", "score_thresholds", "validate"]
 ValResult = dict[str, Any]
 
 
-def score_thresholds(preds: Sequence[np.ndarray], gts: Sequence[np.ndarray], thresholds: Sequence[float]) -> ValResult:
-    """Per-threshold summaries; ``best`` = the threshold with the lowest CD mean and its figures."""
+def score_thresholds(preds: Sequence[np.ndarray], gts: Sequence[np.ndarray], thresholds: Sequence[float],
+                     criterion: str = "cd") -> ValResult:
+    """Per-threshold summaries; ``threshold`` = the one that minimises ``criterion``, with its figures."""
     from radarsfd_core.eval.metrics import score_polar_pair, summarize
+    from radarsfd_core.eval.threshold_calibration import choose_threshold
     from radarsfd_core.radar.geometry import polar_uint8
 
     per: dict[float, dict[str, float]] = {}
     for thr in thresholds:
         scores = [score_polar_pair(polar_uint8(p, thr), g) for p, g in zip(preds, gts)]
         per[float(thr)] = summarize(scores)
-    best_thr = min(per, key=lambda t: per[t]["cd_mean"])
+    best_thr = choose_threshold(per, criterion)
     return dict(per_threshold=per, threshold=best_thr, **per[best_thr])
 
 
 def validate(predict: Callable[[np.ndarray], np.ndarray], source: PairSource, thresholds: Sequence[float],
-             batch_size: int = 8, target: str = "lidar") -> ValResult:
+             batch_size: int = 8, target: str = "lidar", criterion: str = "cd") -> ValResult:
     """Run ``predict`` (uint8 batch ``(B,H,W)`` -> float BEVs ``(B,256,512)``) over ``source`` and score.
 
     ``target`` ``"lidar"``: ``predict`` gets the radar BEVs (densification); ``"lidar_recon"``: it
@@ -45,6 +49,6 @@ def validate(predict: Callable[[np.ndarray], np.ndarray], source: PairSource, th
         out = predict(inp)
         preds.extend(list(out))
         gts.extend(p[1] for p in pairs)
-    result = score_thresholds(preds, gts, thresholds)
+    result = score_thresholds(preds, gts, thresholds, criterion)
     result["n_frames"] = len(gts)
     return result

@@ -93,3 +93,23 @@ def test_the_criteria_choose_differently_where_cd_and_mhd_disagree():
     assert choose_threshold(sweep, "cd+mhd") == 0.05
     with pytest.raises(ConfigError, match="criterion"):
         choose_threshold(sweep, "mhd")
+
+
+def test_validation_sweeps_choose_their_threshold_by_the_configured_criterion():
+    """``validation.criterion`` reaches the trainers' threshold sweep: on this frame CD alone picks 0.7
+    and CD + MHD picks 0.8 (0.035 / 0.000 against 0.032 / 0.042)."""
+    import numpy as np
+    from scipy.ndimage import gaussian_filter
+
+    from radarsfd_core.training.validation import score_thresholds
+
+    rng = np.random.default_rng(3)
+    lidar = np.zeros((256, 512), np.uint8)
+    for _ in range(4):
+        r, c = rng.integers(20, 230), rng.integers(20, 490)
+        lidar[r - 2:r + 2, c - 20:c + 20] = 255
+    bev = gaussian_filter((lidar > 0).astype(np.float32), 6) * 3 + rng.random((256, 512)).astype(np.float32) * 0.3
+    thresholds = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+    assert score_thresholds([np.clip(bev, 0, 1)], [lidar], thresholds)["threshold"] == 0.7
+    by_both = score_thresholds([np.clip(bev, 0, 1)], [lidar], thresholds, "cd+mhd")
+    assert by_both["threshold"] == 0.8 and by_both["mhd_mean"] == by_both["per_threshold"][0.8]["mhd_mean"]

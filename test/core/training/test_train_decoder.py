@@ -191,3 +191,23 @@ def test_assemble_puts_the_decoder_into_another_models_parts(tmp_path, make_npz_
     with pytest.raises(CheckpointError, match="vae is not the teacher"):
         assemble_from_run(CONFIG, tmp_path / "out2", overrides=over, parts_from=other_vae)
     assert not (tmp_path / "out2").exists()
+
+
+def test_the_best_student_is_chosen_by_the_validation_criterion(tmp_path, make_npz_pairs, teacher_dir, overrides):
+    """``validation.criterion: cd+mhd``: the kept student and its threshold minimise CD + MHD, not CD alone."""
+    from radarsfd_core.eval.threshold_calibration import choose_threshold
+
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    over = overrides(pairs, teacher_dir, max_steps=6, val_every_steps=1, lr=3e-2, warmup_steps=0)
+    over["validation"] = dict(over.get("validation", {}), criterion="cd+mhd", thresholds=[0.3, 0.45, 0.5, 0.55, 0.7])
+    train_decoder(CONFIG, progress=False, overrides=over)
+    run = tmp_path / "run"
+    lines = (run / "log.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    rows = [dict(zip(header, line.split(","))) for line in lines[1:] if ",val," in line]
+    sums = {int(r["step"]): float(r["cd_mean"]) + float(r["mhd_mean"]) for r in rows}
+    best = json.loads((run / "best" / "val_scores.json").read_text())
+    assert best["step"] == min(sums, key=sums.get)
+    assert best["threshold"] == choose_threshold({float(k): v for k, v in best["per_threshold"].items()}, "cd+mhd")
+    with pytest.raises(ConfigError, match="validation.criterion"):
+        DecoderTrainer(CONFIG, progress=False, overrides=dict(over, validation={"criterion": "mhd"}))
