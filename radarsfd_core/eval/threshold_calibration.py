@@ -26,8 +26,8 @@ from radarsfd_core.errors import ConfigError
 if TYPE_CHECKING:
     from radarsfd_core.frame_processing import FrameProcessor
 
-__all__ = ["CRITERIA", "DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold", "check_thresholds", "choose_threshold",
-           "format_calibration", "validation_outputs"]
+__all__ = ["CRITERIA", "DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold",
+           "check_criterion", "check_thresholds", "choose_threshold", "format_calibration", "validation_outputs"]
 
 DEFAULT_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3)
 #: how the sweep picks its threshold: the figure to minimise over the candidates
@@ -93,10 +93,15 @@ def check_thresholds(thresholds: Sequence[float]) -> list[float]:
     return candidates
 
 
+def check_criterion(criterion: str, name: str = "criterion") -> None:
+    """``criterion`` is one of :data:`CRITERIA` (``name``: the setting it came from, for the error)."""
+    if criterion not in CRITERIA:
+        raise ConfigError(f"{name}: expected one of {sorted(CRITERIA)}, got {criterion!r}")
+
+
 def choose_threshold(per_threshold: dict[float, dict[str, float]], criterion: str = "cd") -> float:
     """The candidate whose RadarHD summary minimises ``criterion`` (:data:`CRITERIA`; first on ties)."""
-    if criterion not in CRITERIA:
-        raise ConfigError(f"criterion: expected one of {sorted(CRITERIA)}, got {criterion!r}")
+    check_criterion(criterion)
     return float(min(per_threshold, key=lambda t: CRITERIA[criterion](per_threshold[t])))
 
 
@@ -123,8 +128,7 @@ def calibrate_point_threshold(
     from radarsfd_core.training.validation import score_thresholds
 
     candidates = check_thresholds(thresholds)
-    if criterion not in CRITERIA:
-        raise ConfigError(f"criterion: expected one of {sorted(CRITERIA)}, got {criterion!r}")
+    check_criterion(criterion)
     if every < 1:
         raise ConfigError(f"every: expected >= 1, got {every}")
     # checks the model directory and the setting before any data is read

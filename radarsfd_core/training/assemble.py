@@ -107,23 +107,24 @@ def assemble_from_run(config_path: str | Path, defaults: dict[str, Any], name: s
                 val={k: scores[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold", "n_frames")},
                 teacher_val=scores.get("teacher"))
     module = module_cls.from_pretrained(str(best), use_safetensors=True, local_files_only=True)
-    target = Path(config["teacher"]["path"])
+    teacher = target = Path(config["teacher"]["path"])
     if parts_from is not None:
         target = Path(parts_from)
-        check_same_vae(Path(config["teacher"]["path"]), target)
-        info.update(teacher=_reference(Path(config["teacher"]["path"])), parts_from=_reference(target))
+        check_same_vae(teacher, target, f"the teacher {teacher}")
+        info.update(teacher=_reference(teacher), parts_from=_reference(target))
     return assemble_with_component(target, name, module, best, out_dir,
                                    scores["threshold"] if threshold is None else threshold, info, export)
 
 
-def check_same_vae(teacher: Path, other: Path) -> None:
-    """A distilled component only works where the teacher's frozen autoencoder defines the latent."""
+def check_same_vae(reference: Path, other: Path, owner: str) -> None:
+    """A trained part only works where the frozen autoencoder it was trained with (``reference``'s,
+    named ``owner`` in the error) defines the latent: ``other``'s vae must hold the same tensors."""
     weights = Path("vae") / "diffusion_pytorch_model.safetensors"
     if not (other / "pipeline_config.json").is_file():
         raise ConfigError(f"assemble: --parts-from {other} is not a model directory (no pipeline_config.json)")
-    if not (other / weights).is_file() or not _same_tensors(teacher / weights, other / weights):
-        raise CheckpointError(f"assemble: {other}'s vae is not the teacher {teacher}'s; a component distilled "
-                              "against that teacher's latent does not fit it")
+    if not (other / weights).is_file() or not _same_tensors(reference / weights, other / weights):
+        raise CheckpointError(f"assemble: {other}'s vae is not {owner}'s frozen autoencoder; its parts work in "
+                              "another latent space")
 
 
 #: pipeline settings a denoiser run and the model lending it parts must share (``mode``, diffusion or
@@ -158,10 +159,7 @@ def assemble_denoiser_run(config_path: str | Path, defaults: dict[str, Any], par
         if getattr(run_cfg, key) != getattr(parts_cfg, key):
             raise ConfigError(f"assemble: {key} differs between the run ({getattr(run_cfg, key)!r}) and "
                               f"{parts_from} ({getattr(parts_cfg, key)!r})")
-    weights = "vae/diffusion_pytorch_model.safetensors"
-    if not (parts_from / weights).is_file() or not _same_tensors(best / weights, parts_from / weights):
-        raise CheckpointError(f"assemble: {parts_from}'s vae is not the run's frozen autoencoder; its parts work in "
-                              f"another latent space")
+    check_same_vae(best, parts_from, "the run")
     schedulers = [{k: v for k, v in json.loads((d / "scheduler" / "scheduler_config.json").read_text()).items()
                    if not k.startswith("_")} for d in (best, parts_from)]
     if schedulers[0] != schedulers[1]:

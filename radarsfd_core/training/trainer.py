@@ -31,7 +31,7 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.eval.threshold_calibration import CRITERIA
+from radarsfd_core.eval.threshold_calibration import CRITERIA, check_criterion
 from radarsfd_core.training.checkpoint import (
     latest_checkpoint, load_checkpoint, module_tensors, save_checkpoint, tensors_sha256,
 )
@@ -66,9 +66,7 @@ class Trainer:
         config = load_config(config_path, self.defaults)
         self.config = deep_merge(config, overrides) if overrides else config
         self.settings: dict[str, Any] = self.config["training"]
-        if self.config["validation"]["criterion"] not in CRITERIA:  # named before any data is read
-            raise ConfigError(f"validation.criterion: expected one of {sorted(CRITERIA)}, "
-                              f"got {self.config['validation']['criterion']!r}")
+        check_criterion(self.config["validation"]["criterion"], "validation.criterion")  # before any data is read
         self.ranks = setup_distributed()
         self.device = resolve_device(self.settings["device"])
         if self.settings["threads"] and self.device.type == "cpu":
