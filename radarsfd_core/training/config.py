@@ -133,7 +133,7 @@ UNET_DISTILL_DEFAULTS: dict[str, Any] = dict(
     seed=0,
     data=dict(_COMMON_DATA),
     teacher=dict(path="models/radarsfd-cpu-s-fastenc"),  # pipeline dir: its U-Net is distilled, the rest stays frozen
-    model=dict(preset="cpu_lite", overrides={}),  # the student, random init
+    model=dict(preset="cpu_lite", overrides={}, init="random", pretrained_path=None),  # the student; init random | pretrained
     training=dict(_COMMON_TRAINING, batch_size=16, lr=5e-4, warmup_steps=100, ema_decay=0.995, autocast="none",
                   one_step_fraction=0.5, noisy_timesteps=[999, 749, 499, 249]),
     validation=dict(thresholds=[0.001, 0.002, 0.005, 0.01, 0.02], batch_size=8, criterion="cd"),

@@ -2,7 +2,9 @@
 
 With a cheap decoder and radar encoder shipped, the U-Net is most of a frame's model time. The
 student is a narrower ``UNet2DConditionModel`` (``model.preset``, e.g. ``cpu_lite``) trained from a
-random start to reproduce the teacher's x0 prediction on the inputs the samplers give it:
+random start (``model.init: random``) or from an earlier student of the same preset (``model.init:
+pretrained`` + ``model.pretrained_path``, e.g. a shipped model's ``unet/`` when its teacher improved)
+to reproduce the teacher's x0 prediction on the inputs the samplers give it:
 
 - a share ``one_step_fraction`` of each batch at the deterministic single step (x_T = 0, t = T), the
   shipped default setting;
@@ -32,11 +34,11 @@ from torch import nn
 
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.models.conditioning import denoise, radar_latent
-from radarsfd_core.model.models.unet import UNET_PRESETS, build_unet, unet_uses_cross_attention
+from radarsfd_core.model.models.unet import UNET_PRESETS, build_unet, load_unet, unet_uses_cross_attention
 from radarsfd_core.model.schedulers import predicted_x0
 from radarsfd_core.training.assemble import assemble_from_run as assemble_run
 from radarsfd_core.training.config import UNET_DISTILL_DEFAULTS
-from radarsfd_core.training.distillation import ComponentDistiller
+from radarsfd_core.training.distillation import ComponentDistiller, preset_differences
 
 __all__ = ["UNetDistiller", "assemble_from_run", "distill_unet"]
 
@@ -79,8 +81,12 @@ class UNetDistiller(ComponentDistiller):
         mcfg = self.config["model"]
         if mcfg["preset"] not in UNET_PRESETS:
             raise ConfigError(f"model.preset: expected one of {sorted(UNET_PRESETS)}, got {mcfg['preset']!r}")
+        if mcfg["init"] not in ("random", "pretrained"):
+            raise ConfigError(f"model.init: expected 'random' or 'pretrained', got {mcfg['init']!r}")
         student = build_unet(mcfg["preset"], "concat", init="random", seed=int(self.config["seed"]),
                              **mcfg["overrides"])
+        if mcfg["init"] == "pretrained":
+            student = load_pretrained_student(mcfg["pretrained_path"], student)
         if unet_uses_cross_attention(student):
             raise ConfigError(f"model.preset {mcfg['preset']!r}: a concat-conditioned student has no cross-attention")
         teacher_cfg = self.teacher.unet.config
@@ -136,6 +142,21 @@ class UNetDistiller(ComponentDistiller):
         if n_one < err.shape[0]:
             terms["mse_noisy"] = float(err[n_one:].mean().detach())
         return loss, terms
+
+
+def load_pretrained_student(path: str | Path | None, like: UNet2DConditionModel) -> UNet2DConditionModel:
+    """An earlier student to continue from; it must have the configured preset's architecture
+    (``like``, the preset built at random), so the run's ``model.preset`` says what it trains."""
+    if path is None:
+        raise ConfigError("model.pretrained_path: required when model.init is 'pretrained'")
+    folder = Path(path)
+    if not (folder / "config.json").is_file():
+        raise ConfigError(f"model.pretrained_path: {folder} is not a U-Net directory (no config.json)")
+    student = load_unet(folder)
+    differing = preset_differences(student.config, like.config)
+    if differing:
+        raise ConfigError(f"model.pretrained_path: {folder} is not the configured preset; it differs in {differing}")
+    return student
 
 
 def distill_unet(config_path: str | Path, resume: bool = False, progress: bool = True,

@@ -128,3 +128,12 @@ class ComponentDistiller(Trainer):
         if best_scores.is_file():
             self.summary["best_val"] = {k: v for k, v in json.loads(best_scores.read_text()).items()
                                         if k != "per_threshold"}
+
+
+def preset_differences(student_config: Any, preset_config: Any) -> list[str]:
+    """The architecture keys where a loaded student's config differs from the configured preset's
+    (``model.init: pretrained`` continues a student only of the preset the run's config names)."""
+    def plain(value: Any) -> Any:
+        return list(value) if isinstance(value, (list, tuple)) else value
+    return sorted(k for k, v in preset_config.items()
+                  if not k.startswith("_") and plain(student_config.get(k)) != plain(v))

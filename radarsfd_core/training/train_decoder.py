@@ -39,7 +39,7 @@ from radarsfd_core.training.assemble import assemble_with_component
 from radarsfd_core.training.config import DECODER_DEFAULTS
 from radarsfd_core.training.data import PairSource, lidar_to_target
 from radarsfd_core.training.decoder_latents import DecoderLatents, build_decoder_latents
-from radarsfd_core.training.distillation import ComponentDistiller
+from radarsfd_core.training.distillation import ComponentDistiller, preset_differences
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
 __all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder",
@@ -74,14 +74,10 @@ def load_pretrained_student(path: str | Path | None, preset_config: dict[str, An
     if not (folder / "config.json").is_file():
         raise ConfigError(f"model.pretrained_path: {folder} is not a decoder directory (no config.json)")
     student = PixelShuffleDecoder.from_pretrained(str(folder), use_safetensors=True, local_files_only=True)
-    differing = sorted(k for k, v in preset_config.items() if _as_plain(student.config.get(k)) != _as_plain(v))
+    differing = preset_differences(student.config, preset_config)
     if differing:
         raise ConfigError(f"model.pretrained_path: {folder} is not the configured preset; it differs in {differing}")
     return student
-
-
-def _as_plain(value: Any) -> Any:
-    return list(value) if isinstance(value, (list, tuple)) else value
 
 
 def check_occupied_weight(occupied_weight: float) -> None:

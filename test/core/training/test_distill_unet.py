@@ -98,3 +98,31 @@ def test_teachers_and_settings_it_cannot_use_are_named(tmp_path, make_npz_pairs,
         UNetDistiller(CONFIG, progress=False, overrides=overrides(pairs, cross))
     with pytest.raises(ConfigError, match="noisy_timesteps"):
         UNetDistiller(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, noisy_timesteps=[1000]))
+
+
+def test_a_distillation_continues_from_an_earlier_student_of_the_same_preset(
+        tmp_path, make_npz_pairs, teacher_dir, overrides):
+    """``model.init: pretrained``: a new distillation (a better teacher) starts from an earlier student's
+    weights; a student of another architecture or a path without one is named."""
+    from radarsfd_core.model.models.unet import load_unet
+
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=3, n=2)
+    over = overrides(pairs, teacher_dir)
+    distill_unet(CONFIG, progress=False, overrides=dict(over, training=dict(over["training"], max_steps=2)))
+    best = tmp_path / "run" / "best"
+    trained = load_unet(best).state_dict()
+    fresh = UNetDistiller(CONFIG, progress=False, overrides=over).build_model()[1].state_dict()
+    assert any(not torch.equal(trained[k], fresh[k]) for k in trained)  # two steps moved the weights
+
+    cont = dict(over, run_dir=str(tmp_path / "run2"), model=dict(over["model"], init="pretrained", pretrained_path=str(best)))
+    started = UNetDistiller(CONFIG, progress=False, overrides=cont).build_model()[1].state_dict()
+    assert started.keys() == trained.keys() and all(torch.equal(started[k], trained[k]) for k in trained)
+
+    wider = dict(cont, model=dict(cont["model"], overrides=dict(STUDENT, block_out_channels=[16, 32])))
+    with pytest.raises(ConfigError, match="block_out_channels"):
+        UNetDistiller(CONFIG, progress=False, overrides=wider).build_model()
+    missing = dict(cont, model=dict(cont["model"], pretrained_path=str(tmp_path / "nowhere")))
+    with pytest.raises(ConfigError, match="not a U-Net directory"):
+        UNetDistiller(CONFIG, progress=False, overrides=missing).build_model()
+    with pytest.raises(ConfigError, match="model.init"):
+        UNetDistiller(CONFIG, progress=False, overrides=dict(cont, model=dict(cont["model"], init="fold"))).build_model()
