@@ -77,6 +77,21 @@ def bench_interleaved(procs: dict[str, FrameProcessor], cubes: list[np.ndarray])
     return {name: {s: _stats(v) for s, v in stages.items()} for name, stages in times.items()}
 
 
+def bench_paced(proc: FrameProcessor, cubes: list[np.ndarray], rate_hz: float) -> dict[str, dict]:
+    """process_adc with the frames spaced at ``rate_hz``, as a driver delivers them (the back-to-back loop
+    keeps the cores and ONNX Runtime's threads awake; a frame after an idle gap pays their wake-up)."""
+    times: dict[str, list[float]] = {s: [] for s in STAGES}
+    next_slot = time.monotonic()
+    for i, cube in enumerate(cubes):
+        time.sleep(max(0.0, next_slot - time.monotonic()))
+        next_slot = time.monotonic() + 1.0 / rate_hz
+        t = proc.process_adc(cube).timings
+        if i >= WARMUP:
+            for stage, value in zip(STAGES, (t.preprocess_ms, t.inference_ms, t.postprocess_ms, t.total_ms)):
+                times[stage].append(value)
+    return {stage: _stats(v) for stage, v in times.items()}
+
+
 def _stage_calls(proc: FrameProcessor, cube: np.ndarray) -> dict:
     backend = proc.backend
     radar = (proc.process_adc(cube).radar_bev.astype(np.float32) / 255.0)[None, None]  # [1,1,256,64]
@@ -210,6 +225,9 @@ def main() -> None:
     compiled.update(samples=1, steps=4)
     report["compiled_4step_k1"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
     compiled.update(steps=1)
+    radar_rate_hz = 1.0 / config.frame_period_s
+    report["compiled_default_paced"] = {f"{rate:g} Hz": bench_paced(compiled, few, rate)
+                                        for rate in (radar_rate_hz, 4.0)}
     if compiled.backend.name == "onnxruntime":
         report["onnxruntime_stages"] = bench_ort_stages(compiled, cubes, max(10, args.frames // 2))
     report["radarhd_net_fp32"] = bench_radarhd(args.radarhd_frames, compiled, cubes)
@@ -242,6 +260,8 @@ def main() -> None:
         print(_line(name + " (1 step, K=1)", s))
     print(_line("compiled_default (1 step, K=4)", report["compiled_1step_k4"]))
     print(_line("compiled_default (4 steps, K=1)", report["compiled_4step_k1"]))
+    for rate, stats in report["compiled_default_paced"].items():
+        print(_line(f"compiled_default paced at {rate}", stats))
     for name, s in report.get("onnxruntime_stages", {}).items():
         print(f"onnxruntime graph {name:16s} median {s['median_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms")
     print(f"{'radarhd_net_fp32':34s} median {radarhd:7.1f} ms  p95 {report['radarhd_net_fp32']['p95_ms']:7.1f} ms")

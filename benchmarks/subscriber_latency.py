@@ -5,9 +5,16 @@
 ``densify_node`` is started exactly as a user would, with NO parameters (so the default backend
 and precision run); this process publishes the 1.57 MB AWR1843 16SC2 frame on ``/radar/adc`` with
 a best-effort publisher under the shipped large-frame Fast DDS profile (the publisher-side fix of
-docs/ros.md), stamped with the wall clock, at ``--rate`` Hz (below the node's rate, so the
-latest-frame-wins queue never drops) and measures ``arrival - header.stamp`` of every
-``/radarsfd/points`` message. Compare the median with ``benchmarks/bench_end_to_end.py``'s on the
+docs/ros.md), stamped with the wall clock, at ``--rate`` Hz and measures ``arrival - header.stamp``
+of every ``/radarsfd/points`` message. One frame is in flight at a time (the next waits for the
+answer), so the figure is latency, not queueing.
+
+The default rate is the radar's own: 1 / ``frame_period_s`` of the default radar config (20 Hz for
+the RadarHD AWR1843 set-up), what a driver publishes. A sparser stream is slower per frame on an
+otherwise idle CPU (the cores and ONNX Runtime's parked threads wake from idle for every frame;
+docs/inference.md, "Subscriber latency"), so ``--rate 4`` gives a higher figure than the sensor's rate.
+
+Compare the median with ``benchmarks/bench_end_to_end.py``'s on the
 same machine. Loopback only, a private ROS_DOMAIN_ID.
 
 The node's own view comes from its last ``/diagnostics`` status: ``latency_ms_p50`` (frame received
@@ -34,9 +41,15 @@ REPO = Path(__file__).resolve().parents[1]
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="timed frames (after 5 warm-up)")
-    parser.add_argument("--rate", type=float, default=4.0, help="frames per second (default 4)")
+    parser.add_argument("--rate", type=float, default=None,
+                        help="frames per second (default: the default radar config's frame rate, 20 Hz)")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
+    from radarsfd_core.radar.config import default_radar_config
+
+    rate_hz = args.rate if args.rate is not None else 1.0 / default_radar_config().frame_period_s
+    if not rate_hz > 0:
+        parser.error(f"--rate: expected frames per second > 0, got {args.rate}")
     os.environ.setdefault("ROS_DOMAIN_ID", str(40 + os.getpid() % 50))
     os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(REPO / "config" / "fastdds_large_frames.xml")
 
@@ -46,7 +59,6 @@ def main() -> int:
     from sensor_msgs.msg import Image, PointCloud2
     from std_msgs.msg import Header
 
-    from radarsfd_core.radar.config import default_radar_config
     from radarsfd_core.sim.point_targets import point_target_cube
     from radarsfd_ros.conversions import image_from_cube
 
@@ -73,7 +85,7 @@ def main() -> int:
         sent = 0
         while len(latencies_ms) < total and time.monotonic() < end:
             answered = len(latencies_ms)
-            slot_end = time.monotonic() + 1.0 / args.rate
+            slot_end = time.monotonic() + 1.0 / rate_hz
             ns = time.time_ns()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
             pub.publish(msg)  # one frame in flight at a time: latency, not queueing
@@ -88,7 +100,8 @@ def main() -> int:
         timed = np.array(latencies_ms[warmup:total])
         result = {"frames": int(timed.size), "sent": sent, "median_ms": float(np.median(timed)),
                   "p95_ms": float(np.percentile(timed, 95)), "max_ms": float(timed.max()),
-                  "load_average_before_after": os.getloadavg(), "node": "densify_node, no parameters"}
+                  "rate_hz": rate_hz, "load_average_before_after": os.getloadavg(),
+                  "node": "densify_node, no parameters"}
         for _ in range(300):  # the node's next /diagnostics (1 Hz) covers the timed frames
             rclpy.spin_once(node, timeout_sec=0.01)
         node_keys = ("latency_ms_p50", "latency_ms_p95", "last_preprocess_ms", "last_inference_ms",
