@@ -156,6 +156,11 @@ class Trainer:
             log.warning("--resume: no checkpoint in %s, starting fresh", self.run_dir)
             return
         state, ema_tensors = load_checkpoint(path, self.trainable, self.optimizer)
+        kept_by = state.get("config", {}).get("validation", {}).get("criterion", "cd")
+        wanted = self.config["validation"]["criterion"]
+        if kept_by != wanted:  # the kept best score is in the old criterion's units
+            raise ConfigError(f"validation.criterion: {wanted!r}, but {self.run_dir}'s best was kept by {kept_by!r}; "
+                              "a new criterion needs a new run (run_dir, and model init pretrained from this run's best)")
         self.step = int(state["step"])
         self.best_score = float(state.get("best_cd", math.inf))
         self.elapsed_before_s = float(state.get("elapsed_s", 0.0))

@@ -211,3 +211,7 @@ def test_the_best_student_is_chosen_by_the_validation_criterion(tmp_path, make_n
     assert best["threshold"] == choose_threshold({float(k): v for k, v in best["per_threshold"].items()}, "cd+mhd")
     with pytest.raises(ConfigError, match="validation.criterion"):
         DecoderTrainer(CONFIG, progress=False, overrides=dict(over, validation={"criterion": "mhd"}))
+    # a resume may not change the criterion: the kept best score is in the old one's units
+    by_cd = dict(over, validation=dict(over["validation"], criterion="cd"))
+    with pytest.raises(ConfigError, match="kept by 'cd\\+mhd'"):
+        train_decoder(CONFIG, resume=True, progress=False, overrides=by_cd)
