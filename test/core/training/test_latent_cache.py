@@ -56,6 +56,8 @@ def test_interrupted_build_resumes(tmp_path, source):
     full = build_latent_cache(vae, source, tmp_path / "c", "resize_latent", batch_size=2, autocast_dtype=None,
                               progress=False)
     assert json.loads(meta_file.read_text())["n_done"] == len(source)
-    fresh = build_latent_cache(vae, source, tmp_path / "fresh", "resize_latent", batch_size=5, autocast_dtype=None,
+    # same batch size as the resumed build: the bitwise check is about resuming, and a batch of another
+    # size may run other oneDNN kernels (1 float16 ulp apart on an AVX2-only AMD EPYC)
+    fresh = build_latent_cache(vae, source, tmp_path / "fresh", "resize_latent", batch_size=2, autocast_dtype=None,
                                progress=False)
     np.testing.assert_array_equal(np.asarray(full["lidar_z"]), np.asarray(fresh["lidar_z"]))
