@@ -42,7 +42,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from radarhd_net import HISTORY_FRAMES, RadarHDNet  # noqa: E402
 
-from radarsfd_core.frame_processing import FrameProcessor  # noqa: E402
+from radarsfd_core.frame_processing import FrameProcessor, FrameTimings  # noqa: E402
 from radarsfd_core.model.precision import NATIVE_BF16_FLAGS, auto_precision, cpu_flags, cpu_model_name  # noqa: E402
 from radarsfd_core.radar.config import default_radar_config  # noqa: E402
 from radarsfd_core.sim.recording import simulate_frames  # noqa: E402
@@ -65,6 +65,12 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _record(times: dict[str, list[float]], t: FrameTimings) -> None:
+    """Append one frame's stage timings to ``times``, keyed by :data:`STAGES`."""
+    for stage, value in zip(STAGES, (t.preprocess_ms, t.inference_ms, t.postprocess_ms, t.total_ms)):
+        times[stage].append(value)
+
+
 def bench_interleaved(procs: dict[str, FrameProcessor], cubes: list[np.ndarray]) -> dict[str, dict]:
     """process_adc of every processor on each cube in turn (same contention for all), per stage."""
     times = {name: {s: [] for s in STAGES} for name in procs}
@@ -72,8 +78,7 @@ def bench_interleaved(procs: dict[str, FrameProcessor], cubes: list[np.ndarray])
         for name, proc in procs.items():
             t = proc.process_adc(cube).timings
             if i >= WARMUP:
-                for stage, value in zip(STAGES, (t.preprocess_ms, t.inference_ms, t.postprocess_ms, t.total_ms)):
-                    times[name][stage].append(value)
+                _record(times[name], t)
     return {name: {s: _stats(v) for s, v in stages.items()} for name, stages in times.items()}
 
 
@@ -87,8 +92,7 @@ def bench_paced(proc: FrameProcessor, cubes: list[np.ndarray], rate_hz: float) -
         next_slot = time.monotonic() + 1.0 / rate_hz
         t = proc.process_adc(cube).timings
         if i >= WARMUP:
-            for stage, value in zip(STAGES, (t.preprocess_ms, t.inference_ms, t.postprocess_ms, t.total_ms)):
-                times[stage].append(value)
+            _record(times, t)
     return {stage: _stats(v) for stage, v in times.items()}
 
 

@@ -38,7 +38,7 @@ from radarsfd_core.model.models.unet import UNET_PRESETS, build_unet, load_unet,
 from radarsfd_core.model.schedulers import predicted_x0
 from radarsfd_core.training.assemble import assemble_from_run as assemble_run
 from radarsfd_core.training.config import UNET_DISTILL_DEFAULTS
-from radarsfd_core.training.distillation import ComponentDistiller, preset_differences
+from radarsfd_core.training.distillation import ComponentDistiller, load_pretrained_student
 
 __all__ = ["UNetDistiller", "assemble_from_run", "distill_unet"]
 
@@ -86,7 +86,7 @@ class UNetDistiller(ComponentDistiller):
         student = build_unet(mcfg["preset"], "concat", init="random", seed=int(self.config["seed"]),
                              **mcfg["overrides"])
         if mcfg["init"] == "pretrained":
-            student = load_pretrained_student(mcfg["pretrained_path"], student)
+            student = load_pretrained_student(mcfg["pretrained_path"], load_unet, student.config, "U-Net")
         if unet_uses_cross_attention(student):
             raise ConfigError(f"model.preset {mcfg['preset']!r}: a concat-conditioned student has no cross-attention")
         teacher_cfg = self.teacher.unet.config
@@ -142,21 +142,6 @@ class UNetDistiller(ComponentDistiller):
         if n_one < err.shape[0]:
             terms["mse_noisy"] = float(err[n_one:].mean().detach())
         return loss, terms
-
-
-def load_pretrained_student(path: str | Path | None, like: UNet2DConditionModel) -> UNet2DConditionModel:
-    """An earlier student to continue from; it must have the configured preset's architecture
-    (``like``, the preset built at random), so the run's ``model.preset`` says what it trains."""
-    if path is None:
-        raise ConfigError("model.pretrained_path: required when model.init is 'pretrained'")
-    folder = Path(path)
-    if not (folder / "config.json").is_file():
-        raise ConfigError(f"model.pretrained_path: {folder} is not a U-Net directory (no config.json)")
-    student = load_unet(folder)
-    differing = preset_differences(student.config, like.config)
-    if differing:
-        raise ConfigError(f"model.pretrained_path: {folder} is not the configured preset; it differs in {differing}")
-    return student
 
 
 def distill_unet(config_path: str | Path, resume: bool = False, progress: bool = True,

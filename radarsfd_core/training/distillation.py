@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -26,7 +26,7 @@ from radarsfd_core.training.data import PairSource, make_sources
 from radarsfd_core.training.trainer import Trainer
 from radarsfd_core.training.validation import ValResult, validate
 
-__all__ = ["ComponentDistiller", "RadarBevs"]
+__all__ = ["ComponentDistiller", "RadarBevs", "load_pretrained_student"]
 
 #: the pipeline parts a student may replace
 COMPONENTS = ("decoder", "radar_encoder", "unet")
@@ -130,9 +130,26 @@ class ComponentDistiller(Trainer):
                                         if k != "per_threshold"}
 
 
-def preset_differences(student_config: Any, preset_config: Any) -> list[str]:
-    """The architecture keys where a loaded student's config differs from the configured preset's
-    (``model.init: pretrained`` continues a student only of the preset the run's config names)."""
+def load_pretrained_student(path: str | Path | None, load: Callable[[Path], Any], preset_config: Any,
+                            kind: str) -> Any:
+    """An earlier student to continue from (``model.init: pretrained``; a new loss weight, lr or
+    teacher needs a new run, not ``--resume``). ``load`` reads the ``kind`` directory (``"decoder"``,
+    ``"U-Net"``); its architecture must be the configured preset's (``preset_config``), so the run's
+    ``model.preset`` says what it trains."""
+    if path is None:
+        raise ConfigError("model.pretrained_path: required when model.init is 'pretrained'")
+    folder = Path(path)
+    if not (folder / "config.json").is_file():
+        raise ConfigError(f"model.pretrained_path: {folder} is not a {kind} directory (no config.json)")
+    student = load(folder)
+    differing = _preset_differences(student.config, preset_config)
+    if differing:
+        raise ConfigError(f"model.pretrained_path: {folder} is not the configured preset; it differs in {differing}")
+    return student
+
+
+def _preset_differences(student_config: Any, preset_config: Any) -> list[str]:
+    """The architecture keys where a loaded student's config differs from the configured preset's."""
     def plain(value: Any) -> Any:
         return list(value) if isinstance(value, (list, tuple)) else value
     return sorted(k for k, v in preset_config.items()

@@ -39,7 +39,7 @@ from radarsfd_core.training.assemble import assemble_with_component
 from radarsfd_core.training.config import DECODER_DEFAULTS
 from radarsfd_core.training.data import PairSource, lidar_to_target
 from radarsfd_core.training.decoder_latents import DecoderLatents, build_decoder_latents
-from radarsfd_core.training.distillation import ComponentDistiller, preset_differences
+from radarsfd_core.training.distillation import ComponentDistiller, load_pretrained_student
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
 __all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder",
@@ -65,19 +65,8 @@ class DistillationLatents(Dataset):
         return item
 
 
-def load_pretrained_student(path: str | Path | None, preset_config: dict[str, Any]) -> PixelShuffleDecoder:
-    """A trained student to continue from (a new loss weight or lr needs a new run, not ``--resume``);
-    its architecture must be the configured preset's, so the run's name says what it trains."""
-    if path is None:
-        raise ConfigError("model.pretrained_path: required when model.init is 'pretrained'")
-    folder = Path(path)
-    if not (folder / "config.json").is_file():
-        raise ConfigError(f"model.pretrained_path: {folder} is not a decoder directory (no config.json)")
-    student = PixelShuffleDecoder.from_pretrained(str(folder), use_safetensors=True, local_files_only=True)
-    differing = preset_differences(student.config, preset_config)
-    if differing:
-        raise ConfigError(f"model.pretrained_path: {folder} is not the configured preset; it differs in {differing}")
-    return student
+def _load_decoder(folder: Path) -> PixelShuffleDecoder:
+    return PixelShuffleDecoder.from_pretrained(str(folder), use_safetensors=True, local_files_only=True)
 
 
 def check_occupied_weight(occupied_weight: float) -> None:
@@ -159,7 +148,7 @@ class DecoderTrainer(ComponentDistiller):
         elif mcfg["init"] == "levels":
             student = PixelShuffleDecoder.from_tiny_levels(self.teacher.vae, **kwargs)
         elif mcfg["init"] == "pretrained":
-            student = load_pretrained_student(mcfg.get("pretrained_path"), kwargs)
+            student = load_pretrained_student(mcfg.get("pretrained_path"), _load_decoder, kwargs, "decoder")
         elif mcfg["init"] == "random":
             student = build_decoder(mcfg["preset"], **mcfg["overrides"])
         else:
