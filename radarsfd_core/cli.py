@@ -38,6 +38,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "train-radar-encoder": ("radarsfd_core.commands.train_radar_encoder",
                             "distil a cheaper radar encoder against a model's frozen vae encoder"),
     "distill-unet": ("radarsfd_core.commands.distill_unet", "distil a smaller U-Net against a model's frozen U-Net"),
+    "interpolate-unet": ("radarsfd_core.commands.interpolate_unet",
+                         "a model whose U-Net is interpolated between a base and a fine-tuned U-Net"),
     "export": ("radarsfd_core.commands.export", "write a model directory's ONNX graphs (the onnxruntime backend)"),
 }
 

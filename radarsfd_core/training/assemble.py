@@ -30,7 +30,8 @@ from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline, load_pipeline_config, write_pipeline_config
 from radarsfd_core.training.config import config_reference, deep_merge, load_config
 
-__all__ = ["assemble_denoiser_run", "assemble_from_run", "assemble_with_component"]
+__all__ = ["assemble_denoiser_run", "assemble_from_run", "assemble_with_component", "check_same_denoiser_setting",
+           "check_same_vae"]
 
 log = logging.getLogger(__name__)
 
@@ -132,6 +133,22 @@ def check_same_vae(reference: Path, other: Path, owner: str) -> None:
 _SHARED_SETTINGS = ("conditioning", "alignment", "prediction_type", "init_noise")
 
 
+def check_same_denoiser_setting(reference: Path, other: Path, owner: str | None = None) -> None:
+    """Two model directories whose U-Nets must be interchangeable (a run's U-Net among another
+    model's parts, or two U-Nets interpolated) share the pipeline settings a U-Net is trained under
+    and the scheduler; ``owner`` names ``reference`` in the errors."""
+    owner = owner or str(reference)
+    ref_cfg, other_cfg = load_pipeline_config(reference), load_pipeline_config(other)
+    for key in _SHARED_SETTINGS:
+        if getattr(ref_cfg, key) != getattr(other_cfg, key):
+            raise ConfigError(f"assemble: {key} differs between {owner} ({getattr(ref_cfg, key)!r}) and "
+                              f"{other} ({getattr(other_cfg, key)!r})")
+    schedulers = [{k: v for k, v in json.loads((d / "scheduler" / "scheduler_config.json").read_text()).items()
+                   if not k.startswith("_")} for d in (reference, other)]
+    if schedulers[0] != schedulers[1]:
+        raise ConfigError(f"assemble: {owner}'s scheduler differs from {other}'s")
+
+
 def _same_tensors(a: Path, b: Path) -> bool:
     """Whether two safetensors files hold the same tensors (names, shapes, values)."""
     ta, tb = load_file(str(a)), load_file(str(b))
@@ -154,16 +171,9 @@ def assemble_denoiser_run(config_path: str | Path, defaults: dict[str, Any], par
     best, parts_from = Path(config["run_dir"]) / "best", Path(parts_from)
     if not (best / "pipeline_config.json").is_file():
         raise CheckpointError(f"assemble: {best} has no pipeline_config.json (train first: radarsfd train --config {config_path})")
-    run_cfg, parts_cfg = load_pipeline_config(best), load_pipeline_config(parts_from)
-    for key in _SHARED_SETTINGS:
-        if getattr(run_cfg, key) != getattr(parts_cfg, key):
-            raise ConfigError(f"assemble: {key} differs between the run ({getattr(run_cfg, key)!r}) and "
-                              f"{parts_from} ({getattr(parts_cfg, key)!r})")
+    run_cfg = load_pipeline_config(best)
+    check_same_denoiser_setting(best, parts_from, "the run")
     check_same_vae(best, parts_from, "the run")
-    schedulers = [{k: v for k, v in json.loads((d / "scheduler" / "scheduler_config.json").read_text()).items()
-                   if not k.startswith("_")} for d in (best, parts_from)]
-    if schedulers[0] != schedulers[1]:
-        raise ConfigError(f"assemble: the run's scheduler differs from {parts_from}'s")
     unet = UNet2DConditionModel.from_pretrained(str(best / "unet"), use_safetensors=True, local_files_only=True)
     info = dict(config=config_reference(config_path), step=run_cfg.info.get("step"), val=run_cfg.info.get("val"))
     return assemble_with_component(parts_from, "unet", unet, best, out_dir,
