@@ -4,7 +4,7 @@ the model card's figures and beat RadarHD and the radar input on the same frames
 The 20 sample frames with a RadarHD prediction go in on ``radar/heatmap`` (mono8, as RadarHD's ``R_*.png``);
 the node's ``radarsfd/bev`` (32FC1) is thresholded at the model's ``point_threshold`` (the rule restated here,
 independently of the product code) and scored with the RadarHD protocol; ``radarsfd/points`` must carry exactly
-those pixels. Recorded figures: ``models/radarsfd-cpu-s/demo_sample_metrics.json``.
+those pixels. Recorded figures: the default model's ``demo_sample_metrics.json`` (``defaults.DEFAULT_MODEL_NAME``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The shipped-model gate: on the shipped real RadarHD sample the model holds its model-card figures and beats
 RadarHD's 41-frame predictions and the radar input on the same frames.
 
-The figures are ``models/radarsfd-cpu-s/demo_sample_metrics.json`` (written by ``radarsfd demo``; the
+The figures are the default model's ``demo_sample_metrics.json`` (written by ``radarsfd demo``; the
 model card and README cite them). The gate scores the 20 sample frames RadarHD has a prediction for
 (``every=5``) through :func:`radarsfd_core.eval.demo.score_real_sample`, the demo's own code.
 """
@@ -15,7 +15,7 @@ import pytest
 from radarsfd_core.defaults import default_model_dir
 from radarsfd_core.eval.demo import score_real_sample
 
-pytestmark = pytest.mark.skipif(default_model_dir() is None, reason="no shipped model installed (models/radarsfd-cpu-s)")
+pytestmark = pytest.mark.skipif(default_model_dir() is None, reason="no shipped default model installed (models/)")
 
 #: how far the model's scores may drift from the recorded ones, metres. Measured spread between
 #: the precisions on these 20 frames (fp32 vs bf16 autocast): CD mean 0.002, MHD mean 0.004, MHD
