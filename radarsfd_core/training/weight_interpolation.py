@@ -81,7 +81,7 @@ def interpolate_unet_dirs(base_dir: str | Path, finetuned_dir: str | Path, alpha
     unet = UNet2DConditionModel.from_pretrained(str(base_dir / "unet"), **load)
     tuned = UNet2DConditionModel.from_pretrained(str(finetuned_dir / "unet"), **load)
     unet.load_state_dict(interpolate_state_dicts(unet.state_dict(), tuned.state_dict(), alpha))
+    # assemble_with_component records the base as ``teacher`` and the fine-tuned model as ``source``
     info = dict(method="weight interpolation (1 - alpha) * base + alpha * finetuned", alpha=float(alpha),
-                base=base_dir.as_posix() if not base_dir.is_absolute() else base_dir.name,
                 base_val=base_cfg.info.get("unet", {}).get("val"), finetuned_val=tuned_cfg.info.get("unet", {}).get("val"))
     return assemble_with_component(base_dir, "unet", unet, finetuned_dir, out_dir, base_cfg.point_threshold, info, export)
