@@ -64,8 +64,7 @@ def interpolate_unet_dirs(base_dir: str | Path, finetuned_dir: str | Path, alpha
     U-Net config, frozen autoencoder (same tensors), scheduler and pipeline settings, else a named
     error and nothing written. Calibrations do not carry over (new outputs): re-run
     ``calibrate-threshold`` / ``calibrate-confidence`` on the result."""
-    from diffusers import UNet2DConditionModel
-
+    from radarsfd_core.model.models.unet import load_unet
     from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config
     from radarsfd_core.training.assemble import assemble_with_component, check_same_denoiser_setting, check_same_vae
 
@@ -77,9 +76,7 @@ def interpolate_unet_dirs(base_dir: str | Path, finetuned_dir: str | Path, alpha
     base_cfg, tuned_cfg = load_pipeline_config(base_dir), load_pipeline_config(finetuned_dir)
     if base_cfg.mode != tuned_cfg.mode:
         raise ConfigError(f"interpolate: {base_dir} is a {base_cfg.mode} U-Net and {finetuned_dir} a {tuned_cfg.mode} one")
-    load = dict(use_safetensors=True, local_files_only=True)
-    unet = UNet2DConditionModel.from_pretrained(str(base_dir / "unet"), **load)
-    tuned = UNet2DConditionModel.from_pretrained(str(finetuned_dir / "unet"), **load)
+    unet, tuned = load_unet(base_dir / "unet"), load_unet(finetuned_dir / "unet")
     unet.load_state_dict(interpolate_state_dicts(unet.state_dict(), tuned.state_dict(), alpha))
     # assemble_with_component records the base as ``teacher`` and the fine-tuned model as ``source``
     info = dict(method="weight interpolation (1 - alpha) * base + alpha * finetuned", alpha=float(alpha),
