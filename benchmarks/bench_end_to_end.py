@@ -13,7 +13,7 @@ One run reports:
   frame by frame interleaved so both see the same contention; median / p95 per stage
   (preprocess / model / post-processing / total) after warm-up frames;
 - where ``auto`` resolves to bfloat16 (native bf16 CPUs), torch eager at that precision as well;
-- the compiled default with K = 4 and with 4 DDIM steps;
+- the compiled default with K = 4, with 4 DDIM steps, and with 2 steps x K = 4 (the accuracy setting);
 - the ONNX Runtime graph per stage: radar encode, U-Net, decode (the multi-step graphs, one call each);
 - RadarHD's 17.5 M-parameter network (rebuilt, random weights, ``benchmarks/radarhd_net.py``) in
   float32 on one 41-frame stack, alternating with frames of the compiled default (the ratio is
@@ -228,7 +228,9 @@ def main() -> None:
     report["compiled_1step_k4"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
     compiled.update(samples=1, steps=4)
     report["compiled_4step_k1"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
-    compiled.update(steps=1)
+    compiled.update(steps=2, samples=4)  # the accuracy setting (docs/training.md section 17)
+    report["compiled_2step_k4"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
+    compiled.update(steps=1, samples=1)
     radar_rate_hz = 1.0 / config.frame_period_s
     report["compiled_default_paced"] = {f"{rate:g} Hz": bench_paced(compiled, few, rate)
                                         for rate in (radar_rate_hz, 4.0)}
@@ -264,6 +266,7 @@ def main() -> None:
         print(_line(name + " (1 step, K=1)", s))
     print(_line("compiled_default (1 step, K=4)", report["compiled_1step_k4"]))
     print(_line("compiled_default (4 steps, K=1)", report["compiled_4step_k1"]))
+    print(_line("compiled_default (2 steps, K=4)", report["compiled_2step_k4"]))
     for rate, stats in report["compiled_default_paced"].items():
         print(_line(f"compiled_default paced at {rate}", stats))
     for name, s in report.get("onnxruntime_stages", {}).items():
