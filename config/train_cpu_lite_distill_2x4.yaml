@@ -1,4 +1,4 @@
-# Distil the default's best sampling setting (2 steps x K = 4 at its validated threshold 0.225,
+# Distil radarsfd-cpu-fast-wise's best sampling setting (2 steps x K = 4 at its validated threshold 0.225,
 # docs/training.md section 17) into its single step: the student starts from radarsfd-cpu-fast-wise's
 # U-Net and learns, on every 4th training frame, the mask the 2 x 4 setting publishes; validation
 # stays on the real lidar of the validation trajectories (docs/training.md section 18).
@@ -6,6 +6,7 @@
 #       --config config/train_cpu_lite_distill_2x4.yaml --out cache/teacher_wise_2x4
 #   radarsfd train --config config/train_cpu_lite_distill_2x4.yaml [--resume]     # -> runs/lite_distill_2x4/best
 #   radarsfd train --config config/train_cpu_lite_distill_2x4.yaml --assemble models/NEW --parts-from models/radarsfd-cpu-fast-wise
+# The result ships as models/radarsfd-cpu-fast-d2x4, the default.
 base: train_cpu_table2_latent_only.yaml
 run_dir: runs/lite_distill_2x4
 data:
