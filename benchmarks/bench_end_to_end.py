@@ -53,6 +53,9 @@ WARMUP = 3
 #: flags worth printing: vector width and the native-bf16 ones that decide ``auto`` precision
 REPORTED_FLAGS = ("avx2", "fma", "avx512f", "avx512_vnni", *sorted(NATIVE_BF16_FLAGS), "amx_tile", "amx_int8")
 STAGES = ("preprocess", "inference", "postprocess", "total")
+#: the compiled default's other sampling settings, report key -> (steps, K); 2 x 4 is the accuracy
+#: setting (docs/training.md section 17)
+OTHER_SETTINGS = {"compiled_1step_k4": (1, 4), "compiled_4step_k1": (4, 1), "compiled_2step_k4": (2, 4)}
 
 
 def _stats(ms: list[float]) -> dict[str, float]:
@@ -224,12 +227,9 @@ def main() -> None:
         print(f"load average before {report['load_average_before']} after {report['load_average_after']} -> {args.out}")
         return
     few = cubes[: WARMUP + max(10, args.frames // 4)]
-    compiled.update(samples=4)
-    report["compiled_1step_k4"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
-    compiled.update(samples=1, steps=4)
-    report["compiled_4step_k1"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
-    compiled.update(steps=2, samples=4)  # the accuracy setting (docs/training.md section 17)
-    report["compiled_2step_k4"] = bench_interleaved({"compiled": compiled}, few)["compiled"]
+    for key, (steps, k) in OTHER_SETTINGS.items():
+        compiled.update(steps=steps, samples=k)
+        report[key] = bench_interleaved({"compiled": compiled}, few)["compiled"]
     compiled.update(steps=1, samples=1)
     radar_rate_hz = 1.0 / config.frame_period_s
     report["compiled_default_paced"] = {f"{rate:g} Hz": bench_paced(compiled, few, rate)
@@ -264,9 +264,8 @@ def main() -> None:
         print(f"{name:34s} backend {p['backend']}, precision {p['precision']}, device {p['device']}")
     for name, s in main_runs.items():
         print(_line(name + " (1 step, K=1)", s))
-    print(_line("compiled_default (1 step, K=4)", report["compiled_1step_k4"]))
-    print(_line("compiled_default (4 steps, K=1)", report["compiled_4step_k1"]))
-    print(_line("compiled_default (2 steps, K=4)", report["compiled_2step_k4"]))
+    for key, (steps, k) in OTHER_SETTINGS.items():
+        print(_line(f"compiled_default ({steps} step{'s' if steps > 1 else ''}, K={k})", report[key]))
     for rate, stats in report["compiled_default_paced"].items():
         print(_line(f"compiled_default paced at {rate}", stats))
     for name, s in report.get("onnxruntime_stages", {}).items():
