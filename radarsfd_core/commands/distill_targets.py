@@ -5,7 +5,8 @@
 
 Writes one mask per training pair of the config (``data`` section, before mirroring and without
 ``data.teacher_targets``) with the teacher's ``--steps`` x ``--samples`` setting and its validated
-threshold for that setting; resumes an interrupted run. Argparse over
+threshold for that setting (``--target mean_bev``: the soft mean BEV before the threshold); resumes an
+interrupted run. Argparse over
 :func:`radarsfd_core.training.distill_targets.write_teacher_targets`.
 """
 
@@ -22,7 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for the masks (the config's data.teacher_targets)")
     parser.add_argument("--steps", type=int, default=1, help="teacher sampling steps")
     parser.add_argument("--samples", type=int, default=4, help="teacher ensemble size K")
+    parser.add_argument("--target", default="mask", choices=["mask", "mean_bev"],
+                        help="mask: the published point mask; mean_bev: the soft K-sample mean BEV "
+                             "(keeps the teacher's graded certainty; train with data.lidar_target: intensity)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=None,
+                        help="the teacher's intra-op threads (default: the engine's; 1 beside a training run)")
     parser.add_argument("--backend", default="auto", choices=["auto", "torch", "onnxruntime"])
     parser.add_argument("--no-progress", action="store_true")
 
@@ -35,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     data_cfg = dict(load_config(args.config, DENOISER_DEFAULTS)["data"], mirror=False, teacher_targets=None)
     train, _ = make_sources(data_cfg)
     manifest = write_teacher_targets(args.teacher, train, args.out, steps=args.steps, samples=args.samples,
-                                     seed=args.seed, backend=args.backend, progress=not args.no_progress)
+                                     seed=args.seed, backend=args.backend, progress=not args.no_progress,
+                                     target=args.target, threads=args.threads)
     print(json.dumps({k: v for k, v in manifest.items() if k != "teacher_sha256"}, indent=1))
     return 0

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from radarsfd_core.cli import main
-from radarsfd_core.errors import DatasetError
+from radarsfd_core.errors import ConfigError, DatasetError
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.datasets.radarhd import load_png
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
@@ -67,3 +67,25 @@ def test_incomplete_or_foreign_targets_are_refused(setup):
         make_sources(dict(data, max_train_pairs=2))
     # the same folder for another setting is refused rather than mixed
     assert _write(teacher, targets, config, "--samples", "3") == 2
+
+
+def test_mean_bev_targets_hold_the_teachers_soft_output_and_need_intensity_targets(setup):
+    teacher, targets, config = setup
+    assert _write(teacher, targets, config, "--target", "mean_bev") == 0
+    data = dict(load_config(str(config), DENOISER_DEFAULTS)["data"], lidar_target="intensity")
+    assert json.loads((targets / "teacher.json").read_text())["target"] == "mean_bev"
+    train, _ = make_sources(data)
+    proc = FrameProcessor(teacher, samples=2, backend="torch")
+    for i in range(len(train)):
+        radar, target = train.load(i)
+        bev = proc.densify_bev(radar).bev
+        assert np.array_equal(target, np.round(np.clip(bev, 0, 1) * 255).astype(np.uint8))
+    assert len(np.unique(target)) > 2                                        # graded, not a mask
+    with pytest.raises(ConfigError, match="would binarise"):                 # pixel > 0 would make every faint pixel a point
+        make_sources(dict(data, lidar_target="binary"))
+    # a mask run into the soft folder (or the reverse) is refused rather than mixed
+    assert _write(teacher, targets, config) == 2
+    mask_only = targets.parent / "mask_targets"
+    assert _write(teacher, mask_only, config) == 0
+    assert "target" not in json.loads((mask_only / "teacher.json").read_text())   # digest as before soft targets
+    assert _write(teacher, mask_only, config, "--target", "mean_bev") == 2
