@@ -148,7 +148,7 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
 
 
 def with_teacher_targets(source: PairSource, folder: Path, lidar_target: str = "binary") -> PairSource:
-    """``source`` with each pair's lidar replaced by the teacher's mask in ``folder``
+    """``source`` with each pair's lidar replaced by the teacher's mask (or mean BEV) in ``folder``
     (:mod:`radarsfd_core.training.distill_targets`); the names gain the teacher's digest, so a latent
     cache of the real lidar is never reused for them."""
     from radarsfd_core.training.distill_targets import TEACHER_MANIFEST, check_teacher_targets

@@ -64,7 +64,7 @@ def write_teacher_targets(teacher_dir: str | Path, train_source: Any, out_dir: s
     from radarsfd_core.frame_processing import FrameProcessor
 
     if target not in TARGET_KINDS:
-        raise DatasetError(f"teacher target: expected one of {TARGET_KINDS}, got {target!r}")
+        raise ConfigError(f"teacher target: expected one of {TARGET_KINDS}, got {target!r}")
     out = Path(out_dir)
     processor = FrameProcessor(teacher_dir, steps=steps, samples=samples, seed=seed, backend=backend,
                                torch_threads=threads)
