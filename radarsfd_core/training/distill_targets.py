@@ -75,7 +75,7 @@ def write_teacher_targets(teacher_dir: str | Path, train_source: Any, out_dir: s
         manifest["target"] = target
     existing = out / TEACHER_MANIFEST
     if existing.is_file():
-        old = {"target": "mask", **json.loads(existing.read_text())}
+        old = read_manifest(existing)
         if {k: old.get(k) for k in manifest} != manifest or old["target"] != target:
             raise DatasetError(f"{out}: holds targets of another teacher, setting, kind or pair list ({existing}); "
                                f"choose an empty folder")
@@ -93,6 +93,11 @@ def write_teacher_targets(teacher_dir: str | Path, train_source: Any, out_dir: s
     return manifest
 
 
+def read_manifest(path: Path) -> dict[str, Any]:
+    """A folder's ``teacher.json``; folders written before soft targets existed hold masks."""
+    return {"target": "mask", **json.loads(path.read_text())}
+
+
 def mean_bev_uint8(bev: np.ndarray) -> np.ndarray:
     """The teacher's mean BEV (float, about 0..1, unclamped) as a uint8 image: ``round(255 * clip(bev))``."""
     return np.round(np.clip(np.asarray(bev, dtype=np.float32), 0.0, 1.0) * 255.0).astype(np.uint8)
@@ -106,7 +111,7 @@ def check_teacher_targets(folder: str | Path, train_source: Any, lidar_target: s
     if not manifest_path.is_file():
         raise DatasetError(f"data.teacher_targets: {root} has no {TEACHER_MANIFEST}; write it with "
                            f"`radarsfd distill-targets --teacher MODEL --config CONFIG --out {root}`")
-    manifest = {"target": "mask", **json.loads(manifest_path.read_text())}
+    manifest = read_manifest(manifest_path)
     if manifest["target"] == "mean_bev" and lidar_target != "intensity":
         raise ConfigError(f"data.teacher_targets: {root} holds the teacher's soft mean BEV, which "
                           f"data.lidar_target {lidar_target!r} would binarise; set data.lidar_target: intensity")
