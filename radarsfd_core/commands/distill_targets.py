@@ -23,7 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for the masks (the config's data.teacher_targets)")
     parser.add_argument("--steps", type=int, default=1, help="teacher sampling steps")
     parser.add_argument("--samples", type=int, default=4, help="teacher ensemble size K")
-    parser.add_argument("--target", default="mask", choices=["mask", "mean_bev"],
+    from radarsfd_core.training.distill_targets import TARGET_KINDS
+
+    parser.add_argument("--target", default="mask", choices=TARGET_KINDS,
                         help="mask: the published point mask; mean_bev: the soft K-sample mean BEV "
                              "(keeps the teacher's graded certainty; train with data.lidar_target: intensity)")
     parser.add_argument("--seed", type=int, default=0)

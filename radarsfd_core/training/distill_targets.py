@@ -75,8 +75,8 @@ def write_teacher_targets(teacher_dir: str | Path, train_source: Any, out_dir: s
         manifest["target"] = target
     existing = out / TEACHER_MANIFEST
     if existing.is_file():
-        old = read_manifest(existing)
-        if {k: old.get(k) for k in manifest} != manifest or old["target"] != target:
+        old, wanted = read_manifest(existing), {"target": target, **manifest}
+        if {k: old.get(k) for k in wanted} != wanted:
             raise DatasetError(f"{out}: holds targets of another teacher, setting, kind or pair list ({existing}); "
                                f"choose an empty folder")
     out.mkdir(parents=True, exist_ok=True)
