@@ -8,13 +8,16 @@ Layout (float16 ``.npy`` memmaps, so the denoiser loop does no encoding)::
         meta.json     {n, n_done, names, ...}; ``n_done == n`` marks a complete cache
 
 Building resumes from ``n_done`` after an interruption. A different autoencoder, alignment, target
-or pair list gives a different directory, so a stale cache is never read.
+or pair list gives a different directory, so a stale cache is never read. Pairs that a complete
+sibling cache (same autoencoder, alignment and target, another pair list: every 4th frame against
+every frame, say) already holds under the same name are copied from it rather than encoded again.
 """
 
 from __future__ import annotations
 
 import fcntl
 import json
+import logging
 import time
 from pathlib import Path
 from typing import Any
@@ -28,7 +31,9 @@ from radarsfd_core.model.models.autoencoder import autoencoder_fingerprint
 from radarsfd_core.model.models.conditioning import encode_latent, radar_latent
 from radarsfd_core.training.data import PairSource, lidar_to_target
 
-__all__ = ["CacheInterrupted", "LatentCache", "build_latent_cache", "cache_dir_for", "open_latent_array"]
+log = logging.getLogger(__name__)
+
+__all__ = ["CacheInterrupted", "LatentCache", "SiblingLatents", "build_latent_cache", "cache_dir_for", "open_latent_array"]
 
 LATENT_SHAPE = (4, 32, 64)
 
@@ -43,6 +48,52 @@ class LatentCache(dict):
 
 def cache_dir_for(root: str | Path, vae: torch.nn.Module, source: PairSource, alignment: str, lidar_target: str) -> Path:
     return Path(root) / f"{autoencoder_fingerprint(vae)}-{alignment}-{lidar_target}-{source.key}"
+
+
+class SiblingLatents:
+    """The latents that complete sibling caches of ``out`` hold, by pair name.
+
+    A sibling has the same autoencoder, alignment and target (the directory name up to the pairs key)
+    and, where its meta records them, the same source kind and autocast, so a copied row is the row
+    this build would have encoded.
+    """
+
+    def __init__(self, out: Path, kind: str, autocast: str):
+        self.rows: dict[str, tuple[int, int]] = {}  # pair name -> (sibling number, row)
+        self.arrays: list[tuple[np.ndarray, np.ndarray]] = []
+        self.names: list[str] = []
+        prefix = out.name.rsplit("-", 1)[0] + "-"
+        for sibling in sorted(out.parent.glob(prefix + "*")):
+            meta = _read_meta(sibling / "meta.json")
+            if sibling == out or "names" not in meta or meta.get("n_done") != meta.get("n"):
+                continue
+            if meta.get("kind", kind) != kind or meta.get("autocast", autocast) != autocast:
+                continue
+            try:
+                radar_z, lidar_z = (open_latent_array(sibling / f, meta["n"], "r") for f in ("radar_z.npy", "lidar_z.npy"))
+            except (OSError, ValueError, DatasetError) as err:
+                log.warning("latent cache: not reusing %s (%s)", sibling, err)
+                continue
+            for row, name in enumerate(meta["names"]):
+                self.rows.setdefault(name, (len(self.arrays), row))
+            self.arrays.append((radar_z, lidar_z))
+            self.names.append(sibling.name)
+
+    def copy(self, name: str, radar_z: np.ndarray, lidar_z: np.ndarray, i: int) -> str | None:
+        """Copy pair ``name``'s latents into row ``i`` when a sibling holds them; the sibling's name, or None."""
+        hit = self.rows.get(name)
+        if hit is None:
+            return None
+        radar_src, lidar_src = self.arrays[hit[0]]
+        radar_z[i], lidar_z[i] = radar_src[hit[1]], lidar_src[hit[1]]
+        return self.names[hit[0]]
+
+
+def _read_meta(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
 
 
 def open_latent_array(path: Path, n: int, mode: str, what: str = "latent cache") -> np.memmap:
@@ -96,24 +147,37 @@ def _build_locked(vae, source, out, alignment, lidar_target, batch_size, device,
     radar_z = open_latent_array(out / "radar_z.npy", n, mode)
     lidar_z = open_latent_array(out / "lidar_z.npy", n, mode)
     start = int(meta.get("n_done", 0))
+    autocast = str(autocast_dtype).removeprefix("torch.") if autocast_dtype else "none"
     if not meta:
         meta = dict(n=n, n_done=0, alignment=alignment, lidar_target=lidar_target, pairs_key=source.key,
-                    names=source.names(), created=time.strftime("%Y-%m-%dT%H:%M:%S"))
+                    kind=source.kind, autocast=autocast, names=source.names(),
+                    created=time.strftime("%Y-%m-%dT%H:%M:%S"))
         meta_path.write_text(json.dumps(meta))
     if start < n:
         vae = vae.to(device, memory_format=torch.channels_last).eval()
+        siblings = SiblingLatents(out, source.kind, autocast)
+        reused: dict[str, int] = meta.setdefault("reused_from", {})
+        names = source.names()
         bar = tqdm(total=n, initial=start, desc="latent cache", unit="pair", disable=not progress, dynamic_ncols=True)
         ctx = (lambda: torch.autocast(device.type, dtype=autocast_dtype)) if autocast_dtype else torch.no_grad
         for s in range(start, n, batch_size):
             idx = range(s, min(n, s + batch_size))
-            pairs = [source.load(i) for i in idx]
-            radar = torch.from_numpy(np.stack([p[0] for p in pairs]).astype(np.float32) / 255.0)[:, None]
-            lidar = torch.from_numpy(np.stack([lidar_to_target(p[1], lidar_target) for p in pairs]))[:, None]
-            with ctx():
-                rz = radar_latent(vae, radar.to(device).contiguous(memory_format=torch.channels_last), alignment)
-                lz = encode_latent(vae, lidar.to(device).contiguous(memory_format=torch.channels_last))
-            radar_z[idx.start:idx.stop] = rz.float().cpu().numpy().astype(np.float16)
-            lidar_z[idx.start:idx.stop] = lz.float().cpu().numpy().astype(np.float16)
+            encode = []
+            for i in idx:
+                sibling = siblings.copy(names[i], radar_z, lidar_z, i)
+                if sibling is None:
+                    encode.append(i)
+                else:
+                    reused[sibling] = reused.get(sibling, 0) + 1
+            if encode:
+                pairs = [source.load(i) for i in encode]
+                radar = torch.from_numpy(np.stack([p[0] for p in pairs]).astype(np.float32) / 255.0)[:, None]
+                lidar = torch.from_numpy(np.stack([lidar_to_target(p[1], lidar_target) for p in pairs]))[:, None]
+                with ctx():
+                    rz = radar_latent(vae, radar.to(device).contiguous(memory_format=torch.channels_last), alignment)
+                    lz = encode_latent(vae, lidar.to(device).contiguous(memory_format=torch.channels_last))
+                radar_z[encode] = rz.float().cpu().numpy().astype(np.float16)
+                lidar_z[encode] = lz.float().cpu().numpy().astype(np.float16)
             bar.update(len(idx))
             if (s // batch_size) % 20 == 0 or idx.stop == n:
                 radar_z.flush(), lidar_z.flush()

@@ -61,3 +61,38 @@ def test_interrupted_build_resumes(tmp_path, source):
     fresh = build_latent_cache(vae, source, tmp_path / "fresh", "resize_latent", batch_size=2, autocast_dtype=None,
                                progress=False)
     np.testing.assert_array_equal(np.asarray(full["lidar_z"]), np.asarray(fresh["lidar_z"]))
+
+
+def test_pairs_a_complete_sibling_cache_holds_are_copied_not_encoded(tmp_path, source):
+    """Every-frame after every-4th: the overlap is copied, bitwise what encoding it would give."""
+    torch.manual_seed(0)
+    vae = build_autoencoder("tiny").eval()
+    encoded: list[int] = []
+    vae.encoder.register_forward_hook(lambda module, args, output: encoded.append(args[0].shape[0]))
+    build = dict(alignment="resize_latent", lidar_target="binary", batch_size=1, autocast_dtype=None, progress=False)
+    subset = source.subset([0, 2, 4])
+    sibling = build_latent_cache(vae, subset, tmp_path / "c", **build)
+    encoded.clear()
+    full = build_latent_cache(vae, source, tmp_path / "c", **build)
+    assert sum(encoded) == 2 * (len(source) - len(subset))  # radar and lidar of the other pairs only
+    meta = json.loads((full["dir"] / "meta.json").read_text())
+    assert meta["reused_from"] == {sibling["dir"].name: len(subset)} and meta["n_done"] == len(source)
+    fresh = build_latent_cache(vae, source, tmp_path / "fresh", **build)
+    for key in ("radar_z", "lidar_z"):
+        np.testing.assert_array_equal(np.asarray(full[key]), np.asarray(fresh[key]))
+
+
+def test_a_sibling_encoded_under_another_autocast_or_unfinished_is_not_reused(tmp_path, source):
+    vae = build_autoencoder("tiny").eval()
+    build = dict(alignment="resize_latent", lidar_target="binary", batch_size=1, autocast_dtype=None, progress=False)
+    sibling = build_latent_cache(vae, source.subset([0, 1]), tmp_path / "c", **build)
+    meta_path = sibling["dir"] / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    assert meta["autocast"] == "none" and meta["kind"] == source.kind
+    meta_path.write_text(json.dumps(dict(meta, autocast="bfloat16")))
+    full = build_latent_cache(vae, source.subset([0, 1, 2]), tmp_path / "c", **build)
+    assert json.loads((full["dir"] / "meta.json").read_text())["reused_from"] == {}
+    unfinished = build_latent_cache(vae, source.subset([0, 1]), tmp_path / "d", **build)
+    (unfinished["dir"] / "meta.json").write_text(json.dumps(dict(meta, n_done=1)))
+    again = build_latent_cache(vae, source.subset([0, 1, 3]), tmp_path / "d", **build)
+    assert json.loads((again["dir"] / "meta.json").read_text())["reused_from"] == {}
