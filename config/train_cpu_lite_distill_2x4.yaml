@@ -6,7 +6,7 @@
 #       --config config/train_cpu_lite_distill_2x4.yaml --out cache/teacher_wise_2x4
 #   radarsfd train --config config/train_cpu_lite_distill_2x4.yaml [--resume]     # -> runs/lite_distill_2x4/best
 #   radarsfd train --config config/train_cpu_lite_distill_2x4.yaml --assemble models/NEW --parts-from models/radarsfd-cpu-fast-wise
-# The result ships as models/radarsfd-cpu-fast-d2x4, the default.
+# The result ships as models/radarsfd-cpu-fast-d2x4 (the default until section 21's radarsfd-cpu-fast-every-d2x4).
 base: train_cpu_table2_latent_only.yaml
 run_dir: runs/lite_distill_2x4
 data:

@@ -8,7 +8,8 @@
 #   radarsfd distill-targets --teacher runs/cand20_C --steps 2 --samples 4 \
 #       --config config/train_cpu_lite_distill_C_2x4.yaml --out cache/teacher_C_2x4
 #   radarsfd train --config config/train_cpu_lite_distill_C_2x4.yaml [--resume]     # -> runs/lite_distill_C_2x4/best
-#   radarsfd train --config config/train_cpu_lite_distill_C_2x4.yaml --assemble runs/NEW --parts-from runs/cand20_C
+#   radarsfd train --config config/train_cpu_lite_distill_C_2x4.yaml --assemble runs/NEW --parts-from runs/cand20_C_s20000
+# The result ships as models/radarsfd-cpu-fast-every-d2x4, the default.
 base: train_cpu_lite_distill_2x4.yaml
 run_dir: runs/lite_distill_C_2x4
 data:

@@ -17,7 +17,7 @@ from radarsfd_core.errors import CheckpointError
 
 __all__ = ["DEFAULT_MODEL_NAME", "default_model_dir", "package_share_candidates", "resolve_model_dir"]
 
-DEFAULT_MODEL_NAME = "radarsfd-cpu-fast-d2x4"
+DEFAULT_MODEL_NAME = "radarsfd-cpu-fast-every-d2x4"
 #: the file that marks a pipeline directory (model.pipelines.PIPELINE_CONFIG_NAME, without importing torch)
 _PIPELINE_CONFIG = "pipeline_config.json"
 

@@ -32,7 +32,7 @@ KEYS = ("cd_mean", "cd_median", "mhd_mean", "mhd_median")
 
 pytestmark = [
     pytest.mark.slow,
-    pytest.mark.skipif(default_model_dir() is None, reason="no shipped model (models/radarsfd-cpu-s) installed"),
+    pytest.mark.skipif(default_model_dir() is None, reason="no shipped default model installed (models/)"),
 ]
 
 
