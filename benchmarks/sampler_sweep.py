@@ -8,6 +8,8 @@ For every (model, steps x K) the validation frames (every ``--every``-th frame o
 node's path, default backend), every candidate threshold is scored with the RadarHD protocol, and at
 the setting's best threshold the reliability of the published point confidence (within 0.1 m of a
 lidar point) and of the occupancy cell probabilities is measured (``radarsfd_core.eval.reliability``).
+``--carried-thresholds`` scores each setting at the threshold the model carries for it (what the
+node publishes) instead of sweeping: the reliability a user of the shipped settings gets.
 Writes the JSON, a markdown table, and two reliability diagrams next to the JSON.
 """
 
@@ -44,9 +46,12 @@ def parse_settings(text: str) -> list[tuple[int, int]]:
     return out
 
 
-def sweep_one(model: str, steps: int, k: int, thresholds: list[float], every: int, radarhd: str | None,
+def sweep_one(model: str, steps: int, k: int, thresholds: list[float] | None, every: int, radarhd: str | None,
               seed: int) -> dict:
+    """One setting's validation sweep; ``thresholds`` None = only the threshold the model carries for it."""
     processor = FrameProcessor(model, steps=steps, samples=k, seed=seed)
+    if thresholds is None:
+        thresholds = [processor.settings.point_threshold]
     t0 = time.perf_counter()
     outputs = validation_outputs(processor, radarhd, every, progress=True)
     wall_s = time.perf_counter() - t0
@@ -96,6 +101,8 @@ def main() -> None:
                         "--settings that follow it)")
     parser.add_argument("--settings", action="append", required=True, help="comma-separated STEPSxK, e.g. 1x1,1x4")
     parser.add_argument("--thresholds", default=DEFAULT_THRESHOLDS)
+    parser.add_argument("--carried-thresholds", action="store_true",
+                        help="score each setting at the model's own threshold for it, ignoring --thresholds")
     parser.add_argument("--every", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--radarhd", default=None)
@@ -103,7 +110,7 @@ def main() -> None:
     args = parser.parse_args()
     if len(args.model) != len(args.settings):
         parser.error("give one --settings after each --model")
-    thresholds = check_thresholds([float(t) for t in args.thresholds.split(",")])
+    thresholds = None if args.carried_thresholds else check_thresholds([float(t) for t in args.thresholds.split(",")])
     rows = []
     for model, settings in zip(args.model, args.settings):
         for steps, k in parse_settings(settings):
