@@ -3,9 +3,9 @@
 # own validated 2 x 4 threshold. The student starts from C's U-Net and learns, on every 4th training
 # frame, the mask C's 2 x 4 setting publishes; validation stays on the real lidar of the validation
 # trajectories (docs/training.md section 21).
-#   radarsfd interpolate-unet models/radarsfd-cpu-fast runs/radarsfd-cpu-fast-every --alpha 0.5 --out runs/cand20_C
-#   radarsfd calibrate-threshold --model runs/cand20_C --every 10 --steps 2 --samples 4 --criterion cd+mhd --write ...
-#   radarsfd distill-targets --teacher runs/cand20_C --steps 2 --samples 4 \
+#   radarsfd interpolate-unet models/radarsfd-cpu-fast runs/lite_latent_only_every/best --alpha 0.5 --out runs/cand20_C_s20000
+#   radarsfd calibrate-threshold --model runs/cand20_C_s20000 --every 10 --steps 2 --samples 4 --criterion cd+mhd --write ...
+#   radarsfd distill-targets --teacher runs/cand20_C_s20000 --steps 2 --samples 4 \
 #       --config config/train_cpu_lite_distill_C_2x4.yaml --out cache/teacher_C_2x4
 #   radarsfd train --config config/train_cpu_lite_distill_C_2x4.yaml [--resume]     # -> runs/lite_distill_C_2x4/best
 #   radarsfd train --config config/train_cpu_lite_distill_C_2x4.yaml --assemble runs/NEW --parts-from runs/cand20_C_s20000
