@@ -7,6 +7,7 @@ would otherwise leave a reader at a dead link.
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 from pathlib import Path
 
 import pytest
@@ -23,15 +24,16 @@ def heading_anchor(heading: str) -> str:
     return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
 
 
-def anchors(doc: Path) -> set[str]:
-    """The anchors of ``doc``'s headings (lines starting with '#', outside fenced code)."""
+@lru_cache(maxsize=None)
+def anchors(doc: Path) -> frozenset[str]:
+    """The anchors of ``doc``'s headings (lines starting with '#', outside fenced code); read once per file."""
     out, fenced = set(), False
     for line in doc.read_text().splitlines():
         if line.startswith("```"):
             fenced = not fenced
         elif not fenced and line.startswith("#"):
             out.add(heading_anchor(line.lstrip("#")))
-    return out
+    return frozenset(out)
 
 
 def dead_links(doc: Path) -> list[str]:
