@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -107,6 +108,20 @@ def latest_diagnostics(probe: Probe, newer_than: float = 0.0) -> dict[str, str]:
     probe.spin_until(lambda: any(t > newer_than and diagnostics_values(m) for t, m in probe.received[DIAG]), 5,
                      "a fresh /diagnostics")
     return next(diagnostics_values(m) for t, m in reversed(probe.received[DIAG]) if diagnostics_values(m))
+
+
+def settled_diagnostics(probe: Probe, ready: Callable[[dict[str, str]], bool], timeout: float = 10.0) -> dict[str, str]:
+    """The newest /diagnostics once ``ready`` holds for it, or after ``timeout`` (the caller's assert reports).
+
+    Input topics are SensorDataQoS and the probe stamps a message when it spins, not when it was
+    sent: a frame can reach the node's callback after the output of a later frame on another topic
+    has reached the probe, so counts are read once they have settled, then checked exactly.
+    """
+    end = time.monotonic() + timeout
+    values = latest_diagnostics(probe, time.monotonic())
+    while not ready(values) and time.monotonic() < end:
+        values = latest_diagnostics(probe, time.monotonic())
+    return values
 
 
 def set_params(probe: Probe, **values):
@@ -223,7 +238,8 @@ BAD_INPUTS = {
 
 def test_bad_input_rejected_counted_and_good_frames_flow(node, probe, sim_frames):
     good_cube = sim_frames[0].cube
-    before = latest_diagnostics(probe)
+    probe.spin_for(0.3)  # drain queued /diagnostics, so the next one is fresh
+    before = latest_diagnostics(probe, time.monotonic())
     for name, (kind, spoil, _) in BAD_INPUTS.items():
         if kind == "adc":
             bad = image_from_cube(good_cube, fresh_header())
@@ -235,11 +251,12 @@ def test_bad_input_rejected_counted_and_good_frames_flow(node, probe, sim_frames
         send(probe, probe.adc, good, node)  # the next good frame still comes out
         assert output_for(probe, POINTS, bad.header.stamp) is None, f"{name}: a rejected frame was published"
     assert node.alive()
-    after = latest_diagnostics(probe, time.monotonic())
-    for kind in ("adc", "heatmap"):
-        n_bad = sum(1 for k, _, _ in BAD_INPUTS.values() if k == kind)
-        key = f"frames_rejected.radar/{kind}"
-        assert int(after[key]) - int(before[key]) == n_bad, (key, before[key], after[key])
+    n_bad = {kind: sum(1 for k, _, _ in BAD_INPUTS.values() if k == kind) for kind in ("adc", "heatmap")}
+    key = {kind: f"frames_rejected.radar/{kind}" for kind in n_bad}
+    after = settled_diagnostics(probe, lambda v: all(
+        int(v.get(key[k], 0)) - int(before.get(key[k], 0)) >= n_bad[k] for k in n_bad))
+    for kind in n_bad:  # each bad frame rejected exactly once
+        assert int(after[key[kind]]) - int(before.get(key[kind], 0)) == n_bad[kind], (key[kind], before, after)
     log = node.log()
     for name, (_, _, words) in BAD_INPUTS.items():
         assert words in log, f"{name}: no error naming {words!r} in the node log"
@@ -271,7 +288,10 @@ def test_overload_keeps_latest_frame_bounded_latency_and_memory(node, probe, sim
     received = int(after["frames_received"]) - int(before["frames_received"])
     processed = int(after["frames_processed"]) - int(before["frames_processed"])
     dropped = int(after["frames_dropped"]) - int(before["frames_dropped"])
-    assert received == processed + dropped, (received, len(published), processed, dropped)  # every frame accounted
+    # a late frame of an earlier test (a rejected one) may arrive during the burst: count it apart
+    rejected = int(after["frames_rejected"]) - int(before["frames_rejected"])
+    assert received == processed + dropped + rejected, (received, len(published), processed, dropped, rejected)  # every frame accounted
+    received -= rejected
     assert received >= 0.9 * len(published), (received, len(published))  # reliable, yet a starved reader may miss a few
     assert dropped > len(published) / 2 and processed == len(outputs)
     latencies = [outputs[k] - published[k] for k in outputs]
