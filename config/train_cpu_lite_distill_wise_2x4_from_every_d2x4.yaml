@@ -9,6 +9,8 @@
 #   radarsfd train --config config/train_cpu_lite_distill_wise_2x4_from_every_d2x4.yaml [--resume]   # -> runs/lite_distill_wise_to_D/best
 #   radarsfd train --config config/train_cpu_lite_distill_wise_2x4_from_every_d2x4.yaml --assemble runs/cand24_G \
 #       --parts-from models/radarsfd-cpu-fast-every-d2x4
+# Outcome (section 24): kept step 6,500 calibrated to 0.1748 / 0.1185, MHD above the default's 0.1164, so
+# the gate failed and the test split was not touched; the student is not shipped.
 base: train_cpu_lite_distill_2x4.yaml
 run_dir: runs/lite_distill_wise_to_D
 model:
