@@ -10,6 +10,9 @@ the setting's best threshold the reliability of the published point confidence (
 lidar point) and of the occupancy cell probabilities is measured (``radarsfd_core.eval.reliability``).
 ``--carried-thresholds`` scores each setting at the threshold the model carries for it (what the
 node publishes) instead of sweeping: the reliability a user of the shipped settings gets.
+``--cell-sizes 0.1,0.2`` also measures the cells of coarser grids (the node's
+``occupancy_resolution_m``), under ``cell_reliability_by_size``: a mapping node that wants
+probabilities it can read as such may choose its cell size by them.
 Writes the JSON, a markdown table, and two reliability diagrams next to the JSON.
 """
 
@@ -47,8 +50,11 @@ def parse_settings(text: str) -> list[tuple[int, int]]:
 
 
 def sweep_one(model: str, steps: int, k: int, thresholds: list[float] | None, every: int, radarhd: str | None,
-              seed: int) -> dict:
-    """One setting's validation sweep; ``thresholds`` None = only the threshold the model carries for it."""
+              seed: int, cell_sizes: list[float] = ()) -> dict:
+    """One setting's validation sweep; ``thresholds`` None = only the threshold the model carries for it.
+
+    ``cell_sizes``: further occupancy cell sizes (m) whose cell reliability is measured too.
+    """
     processor = FrameProcessor(model, steps=steps, samples=k, seed=seed)
     if thresholds is None:
         thresholds = [processor.settings.point_threshold]
@@ -58,10 +64,14 @@ def sweep_one(model: str, steps: int, k: int, thresholds: list[float] | None, ev
     sweep = score_thresholds(outputs.bevs, outputs.lidars, thresholds)
     thr = float(sweep["threshold"])
     points, cells = ReliabilityCounts(), ReliabilityCounts()
+    by_size = {float(size): ReliabilityCounts() for size in cell_sizes}
     for bev, spread, lidar in zip(outputs.bevs, outputs.spreads, outputs.lidars):
         point_reliability_counts(bev, spread, thr, lidar, points)
         cell_reliability_counts(bev, thr, lidar, cells, processor.settings.occupancy_resolution_m,
                                 processor.settings.occupancy_extent_m, processor.settings.field_of_view_deg)
+        for size, counts in by_size.items():
+            cell_reliability_counts(bev, thr, lidar, counts, size, processor.settings.occupancy_extent_m,
+                                    processor.settings.field_of_view_deg)
     return dict(
         model=Path(model).name, steps=steps, samples=k, seed=seed, backend=processor.backend.name,
         precision=processor.precision, frames=len(outputs.bevs), val_trajs=outputs.val_trajs, every=every,
@@ -70,6 +80,8 @@ def sweep_one(model: str, steps: int, k: int, thresholds: list[float] | None, ev
         per_threshold={str(t): v for t, v in sweep["per_threshold"].items()},
         inference_ms_median=float(np.median(outputs.inference_ms)), wall_s=wall_s,
         point_reliability=points.summary(), cell_reliability=cells.summary(),
+        occupancy_resolution_m=processor.settings.occupancy_resolution_m,
+        **({"cell_reliability_by_size": {str(size): c.summary() for size, c in by_size.items()}} if by_size else {}),
     )
 
 
@@ -103,6 +115,8 @@ def main() -> None:
     parser.add_argument("--thresholds", default=DEFAULT_THRESHOLDS)
     parser.add_argument("--carried-thresholds", action="store_true",
                         help="score each setting at the model's own threshold for it, ignoring --thresholds")
+    parser.add_argument("--cell-sizes", default="",
+                        help="comma-separated further occupancy cell sizes in metres, e.g. 0.1,0.2")
     parser.add_argument("--every", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--radarhd", default=None)
@@ -111,10 +125,13 @@ def main() -> None:
     if len(args.model) != len(args.settings):
         parser.error("give one --settings after each --model")
     thresholds = None if args.carried_thresholds else check_thresholds([float(t) for t in args.thresholds.split(",")])
+    cell_sizes = [float(c) for c in args.cell_sizes.split(",") if c.strip()]
+    if any(not 0.0 < c <= 2.0 for c in cell_sizes):
+        parser.error(f"--cell-sizes: expected sizes in (0, 2] metres, got {cell_sizes}")
     rows = []
     for model, settings in zip(args.model, args.settings):
         for steps, k in parse_settings(settings):
-            row = sweep_one(model, steps, k, thresholds, args.every, args.radarhd, args.seed)
+            row = sweep_one(model, steps, k, thresholds, args.every, args.radarhd, args.seed, cell_sizes)
             rows.append(row)
             print(f"{row['model']} {steps} step(s) K={k}: thr {row['threshold']} CD {row['cd_mean']:.4f} "
                   f"MHD {row['mhd_mean']:.4f} point ECE {row['point_reliability']['ece']:.3f} "
@@ -131,6 +148,12 @@ def main() -> None:
                      "point confidence: fraction within 0.1 m of lidar (validation)")
     plot_reliability({label(r): r["cell_reliability"] for r in rows}, args.out.with_name(args.out.stem + "_cells.png"),
                      "occupancy cells: fraction holding lidar (validation)")
+    if cell_sizes:
+        curves = {f"{label(r)}, {r['occupancy_resolution_m']:g} m": r["cell_reliability"] for r in rows}
+        curves.update({f"{label(r)}, {float(size):g} m": summary for r in rows
+                       for size, summary in r["cell_reliability_by_size"].items()})
+        plot_reliability(curves, args.out.with_name(args.out.stem + "_cell_sizes.png"),
+                         "occupancy cells by cell size: fraction holding lidar (validation)")
     print(table)
 
 
