@@ -13,7 +13,8 @@ node publishes) instead of sweeping: the reliability a user of the shipped setti
 ``--cell-sizes 0.1,0.2`` also measures the cells of coarser grids (the node's
 ``occupancy_resolution_m``), under ``cell_reliability_by_size``: a mapping node that wants
 probabilities it can read as such may choose its cell size by them.
-Writes the JSON, a markdown table, and two reliability diagrams next to the JSON.
+Writes the JSON, a markdown table, and two reliability diagrams next to the JSON (a third, of the
+cell sizes, with ``--cell-sizes``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import platform
 import re
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -50,7 +52,7 @@ def parse_settings(text: str) -> list[tuple[int, int]]:
 
 
 def sweep_one(model: str, steps: int, k: int, thresholds: list[float] | None, every: int, radarhd: str | None,
-              seed: int, cell_sizes: list[float] = ()) -> dict:
+              seed: int, cell_sizes: Sequence[float] = ()) -> dict:
     """One setting's validation sweep; ``thresholds`` None = only the threshold the model carries for it.
 
     ``cell_sizes``: further occupancy cell sizes (m) whose cell reliability is measured too.
