@@ -104,24 +104,32 @@ def send(probe: Probe, pub, msg, node: NodeProcess, timeout: float = 20.0, bev: 
     return [output_for(probe, t, msg.header.stamp) for t in topics]
 
 
+def newest_diagnostics(probe: Probe, newer_than: float = 0.0) -> dict[str, str] | None:
+    """The values of the newest /diagnostics the probe received after ``newer_than``, or None."""
+    for t, m in reversed(probe.received[DIAG]):
+        if t <= newer_than:
+            return None
+        if values := diagnostics_values(m):
+            return values
+    return None
+
+
 def latest_diagnostics(probe: Probe, newer_than: float = 0.0) -> dict[str, str]:
-    probe.spin_until(lambda: any(t > newer_than and diagnostics_values(m) for t, m in probe.received[DIAG]), 5,
-                     "a fresh /diagnostics")
-    return next(diagnostics_values(m) for t, m in reversed(probe.received[DIAG]) if diagnostics_values(m))
+    probe.spin_until(lambda: newest_diagnostics(probe, newer_than) is not None, 5, "a fresh /diagnostics")
+    return newest_diagnostics(probe, newer_than)
 
 
 def settled_diagnostics(probe: Probe, ready: Callable[[dict[str, str]], bool], timeout: float = 10.0) -> dict[str, str]:
-    """The newest /diagnostics once ``ready`` holds for it, or after ``timeout`` (the caller's assert reports).
+    """The newest fresh /diagnostics once ``ready`` holds for it (AssertionError after ``timeout``).
 
     Input topics are SensorDataQoS and the probe stamps a message when it spins, not when it was
     sent: a frame can reach the node's callback after the output of a later frame on another topic
     has reached the probe, so counts are read once they have settled, then checked exactly.
     """
-    end = time.monotonic() + timeout
-    values = latest_diagnostics(probe, time.monotonic())
-    while not ready(values) and time.monotonic() < end:
-        values = latest_diagnostics(probe, time.monotonic())
-    return values
+    start = time.monotonic()
+    probe.spin_until(lambda: (v := newest_diagnostics(probe, start)) is not None and ready(v), timeout,
+                     "the frame counts to settle")
+    return newest_diagnostics(probe, start)
 
 
 def set_params(probe: Probe, **values):
@@ -291,8 +299,8 @@ def test_overload_keeps_latest_frame_bounded_latency_and_memory(node, probe, sim
     # a late frame of an earlier test (a rejected one) may arrive during the burst: count it apart
     rejected = int(after["frames_rejected"]) - int(before["frames_rejected"])
     assert received == processed + dropped + rejected, (received, len(published), processed, dropped, rejected)  # every frame accounted
-    received -= rejected
-    assert received >= 0.9 * len(published), (received, len(published))  # reliable, yet a starved reader may miss a few
+    accepted = received - rejected  # the burst's frames that reached the worker's slot
+    assert accepted >= 0.9 * len(published), (accepted, len(published))  # reliable, yet a starved reader may miss a few
     assert dropped > len(published) / 2 and processed == len(outputs)
     latencies = [outputs[k] - published[k] for k in outputs]
     # latest frame wins: a frame waits at most for the one in hand, then its own run, so latency is
