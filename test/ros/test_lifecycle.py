@@ -41,9 +41,27 @@ def managed(rclpy_context, tiny_model_dir, tmp_path_factory):
     probe.change_state = probe.node.create_client(ChangeState, f"{NODE}/change_state")
     probe.spin_until(lambda: probe.get_state.service_is_ready() and probe.change_state.service_is_ready(),
                      NODE_START_TIMEOUT_S, "the lifecycle services", proc)
+    answer_path_ready(probe, proc)
     yield proc, probe
     probe.destroy()
     assert proc.stop() == 0, proc.log()[-2000:]
+
+
+def answer_path_ready(probe: Probe, proc: NodeProcess) -> None:
+    """Wait until get_state answers, asking again every 2 s (get_state changes nothing).
+
+    ``service_is_ready`` says the request reaches the server, not that its reply reaches this
+    client; a reply sent before that path is matched is lost. That is the likely reason the first
+    call once had no answer in 10 s on a slow 2-core VM. The tests' own calls start after this.
+    """
+    end = time.monotonic() + NODE_START_TIMEOUT_S
+    while time.monotonic() < end:
+        future = probe.get_state.call_async(GetState.Request())
+        rclpy.spin_until_future_complete(probe.node, future, timeout_sec=2.0)
+        if future.done():
+            return
+        assert proc.alive(), proc.log()[-2000:]
+    raise AssertionError(f"no answer from {probe.get_state.srv_name} in {NODE_START_TIMEOUT_S} s")
 
 
 def call(probe: Probe, client, request, timeout: float = NODE_START_TIMEOUT_S):
