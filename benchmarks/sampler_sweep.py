@@ -9,7 +9,8 @@ node's path, default backend), every candidate threshold is scored with the Rada
 the setting's best threshold the reliability of the published point confidence (within 0.1 m of a
 lidar point) and of the occupancy cell probabilities is measured (``radarsfd_core.eval.reliability``).
 ``--carried-thresholds`` scores each setting at the threshold the model carries for it (what the
-node publishes) instead of sweeping: the reliability a user of the shipped settings gets.
+node publishes) instead of sweeping: the reliability a user of the shipped settings gets (a
+carried ramp, ``point_threshold_far``, is scored as the ramp it is).
 ``--cell-sizes 0.1,0.2`` also measures the cells of coarser grids (the node's
 ``occupancy_resolution_m``), under ``cell_reliability_by_size``: a mapping node that wants
 probabilities it can read as such may choose its cell size by them.
@@ -35,8 +36,9 @@ from radarsfd_core.eval.reliability import (
     plot_reliability,
     point_reliability_counts,
 )
-from radarsfd_core.eval.threshold_calibration import check_thresholds, validation_outputs
+from radarsfd_core.eval.threshold_calibration import check_thresholds, score_ramps, validation_outputs
 from radarsfd_core.frame_processing import FrameProcessor
+from radarsfd_core.radar.geometry import point_threshold_rows
 from radarsfd_core.training.validation import score_thresholds
 
 DEFAULT_THRESHOLDS = "0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.3,0.4,0.5,0.6,0.7"
@@ -58,26 +60,35 @@ def sweep_one(model: str, steps: int, k: int, thresholds: list[float] | None, ev
     ``cell_sizes``: further occupancy cell sizes (m) whose cell reliability is measured too.
     """
     processor = FrameProcessor(model, steps=steps, samples=k, seed=seed)
+    far = None
     if thresholds is None:
         thresholds = [processor.settings.point_threshold]
+        far = processor.settings.point_threshold_far
     t0 = time.perf_counter()
     outputs = validation_outputs(processor, radarhd, every, progress=True)
     wall_s = time.perf_counter() - t0
-    sweep = score_thresholds(outputs.bevs, outputs.lidars, thresholds)
-    thr = float(sweep["threshold"])
+    if far is None:
+        sweep = score_thresholds(outputs.bevs, outputs.lidars, thresholds)
+        thr = float(sweep["threshold"])
+        rows: float | np.ndarray = thr
+    else:  # the carried ramp
+        ramp = (float(thresholds[0]), float(far))
+        summary = score_ramps(outputs.bevs, outputs.lidars, [ramp], progress=False)[ramp]
+        sweep = dict(summary, threshold=ramp[0], per_threshold={f"{ramp[0]}:{ramp[1]}": summary})
+        thr, rows = ramp[0], point_threshold_rows(*ramp)
     points, cells = ReliabilityCounts(), ReliabilityCounts()
     by_size = {float(size): ReliabilityCounts() for size in cell_sizes}
     for bev, spread, lidar in zip(outputs.bevs, outputs.spreads, outputs.lidars):
-        point_reliability_counts(bev, spread, thr, lidar, points)
-        cell_reliability_counts(bev, thr, lidar, cells, processor.settings.occupancy_resolution_m,
+        point_reliability_counts(bev, spread, rows, lidar, points)
+        cell_reliability_counts(bev, rows, lidar, cells, processor.settings.occupancy_resolution_m,
                                 processor.settings.occupancy_extent_m, processor.settings.field_of_view_deg)
         for size, counts in by_size.items():
-            cell_reliability_counts(bev, thr, lidar, counts, size, processor.settings.occupancy_extent_m,
+            cell_reliability_counts(bev, rows, lidar, counts, size, processor.settings.occupancy_extent_m,
                                     processor.settings.field_of_view_deg)
     return dict(
         model=Path(model).name, steps=steps, samples=k, seed=seed, backend=processor.backend.name,
         precision=processor.precision, frames=len(outputs.bevs), val_trajs=outputs.val_trajs, every=every,
-        threshold=thr, cd_mean=sweep["cd_mean"], cd_median=sweep["cd_median"], mhd_mean=sweep["mhd_mean"],
+        threshold=thr, **({} if far is None else {"threshold_far": float(far)}), cd_mean=sweep["cd_mean"], cd_median=sweep["cd_median"], mhd_mean=sweep["mhd_mean"],
         mhd_median=sweep["mhd_median"],
         per_threshold={str(t): v for t, v in sweep["per_threshold"].items()},
         inference_ms_median=float(np.median(outputs.inference_ms)), wall_s=wall_s,

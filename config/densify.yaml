@@ -20,6 +20,7 @@
     seed: 0                     # sampling seed of every frame
     torch_threads: 0            # intra-op threads of the inference thread, 0..64; 0 = torch's default
     point_threshold: -1.0       # BEV value a pixel must exceed to become a point, [0, 1); < 0 = the model's
+    point_threshold_far: -1.0   # the threshold at 10.8 m of a ramp from point_threshold; < 0 = the model's
     light_threshold: 0.05       # preprocessing: keep radar cells >= this fraction of the frame maximum (RadarHD)
     occupancy_resolution_m: 0.05
     occupancy_extent_m: 10.8    # grid covers x in [0, e], y in [-e, e]

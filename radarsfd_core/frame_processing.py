@@ -85,6 +85,8 @@ class FrameSettings(NamedTuple):
     occupancy_extent_m: float
     field_of_view_deg: float  # occupancy: cells outside +-fov/2 are unknown
     torch_threads: int  # intra-op threads of the calling thread; 0 leaves torch's default
+    #: the threshold at 10.8 m of a ramp from point_threshold at 0 m; None = constant point_threshold
+    point_threshold_far: float | None = None
 
 
 class FrameTimings(NamedTuple):
@@ -141,6 +143,8 @@ def _validated(settings: FrameSettings) -> FrameSettings:
         occupancy_extent_m=_check_float("occupancy_extent_m", settings.occupancy_extent_m, 0.0, RANGE_MAX_M, lo_open=True),
         field_of_view_deg=_check_float("field_of_view_deg", settings.field_of_view_deg, 0.0, 180.0, lo_open=True),
         torch_threads=_check_int("torch_threads", settings.torch_threads, 0, MAX_TORCH_THREADS),
+        point_threshold_far=None if settings.point_threshold_far is None else _check_float(
+            "point_threshold_far", settings.point_threshold_far, 0.0, 1.0, hi_open=True),
     )
 
 
@@ -168,6 +172,9 @@ class FrameProcessor:
             default); ONNX Runtime takes the value given here at start-up.
         point_threshold: BEV value a pixel must exceed to be a point; None = the model's, for the
             setting in use (``PipelineConfig.threshold_for``: a K-sample mean has its own).
+        point_threshold_far: the threshold at 10.8 m of a ramp from ``point_threshold`` at 0 m
+            (linear in range); None = the model's ramp while the threshold is the model's
+            (``PipelineConfig.threshold_far_for``), else a constant ``point_threshold``.
         light_threshold: preprocessing threshold (fraction of the frame maximum, RadarHD 0.05).
         occupancy_resolution_m, occupancy_extent_m, field_of_view_deg: the occupancy grid.
 
@@ -189,6 +196,7 @@ class FrameProcessor:
         dtype: str = DEFAULT_PRECISION,
         torch_threads: int | None = None,
         point_threshold: float | None = None,
+        point_threshold_far: float | None = None,
         light_threshold: float = LIGHT_THRESHOLD,
         occupancy_resolution_m: float = 0.05,
         occupancy_extent_m: float = RANGE_MAX_M,
@@ -203,6 +211,7 @@ class FrameProcessor:
             point_threshold=0.5 if point_threshold is None else point_threshold, light_threshold=light_threshold,
             occupancy_resolution_m=occupancy_resolution_m, occupancy_extent_m=occupancy_extent_m,
             field_of_view_deg=field_of_view_deg, torch_threads=0 if torch_threads is None else torch_threads,
+            point_threshold_far=point_threshold_far,
         ))
         check_backend(backend)
         if dtype not in DTYPES:
@@ -224,6 +233,10 @@ class FrameProcessor:
         samples = cfg.ensemble_size if samples is None else samples
         #: True while the threshold is the model's: it then follows steps / samples (``threshold_for``)
         self._threshold_from_model = point_threshold is None
+        #: True while a far threshold was given: it then stays until set to None
+        self._far_given = point_threshold_far is not None
+        if point_threshold_far is None and point_threshold is None:
+            point_threshold_far = cfg.threshold_far_for(steps, samples)
         self._settings = _validated(FrameSettings(
             steps=steps,
             samples=samples,
@@ -234,6 +247,7 @@ class FrameProcessor:
             occupancy_extent_m=occupancy_extent_m,
             field_of_view_deg=field_of_view_deg,
             torch_threads=0 if torch_threads is None else torch_threads,
+            point_threshold_far=point_threshold_far,
         ))
 
     # ------------------------------------------------------------------ settings
@@ -267,25 +281,34 @@ class FrameProcessor:
         """Validate all ``changes``, then apply them together (a frame in flight keeps its settings).
 
         ``point_threshold=None`` returns to the model's threshold, which then follows ``steps`` /
-        ``samples`` (the model's per-setting threshold where it has one).
+        ``samples`` (the model's per-setting threshold where it has one), its ramp with it;
+        ``point_threshold_far=None`` returns to the model's ramp while the threshold is the
+        model's, else to a constant threshold.
         """
-        self._settings, self._threshold_from_model = self._resolve(changes)
+        self._settings, self._threshold_from_model, self._far_given = self._resolve(changes)
         return self._settings
 
-    def _resolve(self, changes: dict[str, Any]) -> tuple[FrameSettings, bool]:
+    def _resolve(self, changes: dict[str, Any]) -> tuple[FrameSettings, bool, bool]:
         unknown = sorted(set(changes) - set(FrameSettings._fields))
         if unknown:
             raise ConfigError(f"settings: unknown {unknown}; known: {list(FrameSettings._fields)}")
         changes = dict(changes)
-        from_model = self._threshold_from_model
+        from_model, far_given = self._threshold_from_model, self._far_given
         if "point_threshold" in changes:
             from_model = changes["point_threshold"] is None
-        if from_model:
-            merged = self._settings._replace(**{k: v for k, v in changes.items() if k != "point_threshold"})
+        if "point_threshold_far" in changes:
+            far_given = changes["point_threshold_far"] is not None
+        if from_model or not far_given:
+            merged = self._settings._replace(**{k: v for k, v in changes.items()
+                                                if k not in ("point_threshold", "point_threshold_far")})
             _check_int("steps", merged.steps, 1, MAX_STEPS)
             _check_int("samples", merged.samples, 1, MAX_SAMPLES)
-            changes["point_threshold"] = self.pipeline.config.threshold_for(merged.steps, merged.samples)
-        return _validated(self._settings._replace(**changes)), from_model
+            cfg = self.pipeline.config
+            if from_model:
+                changes["point_threshold"] = cfg.threshold_for(merged.steps, merged.samples)
+            if not far_given:
+                changes["point_threshold_far"] = cfg.threshold_far_for(merged.steps, merged.samples) if from_model else None
+        return _validated(self._settings._replace(**changes)), from_model, far_given
 
     # ------------------------------------------------------------------ frames
     def process_adc(self, cube: np.ndarray) -> FrameResult:
@@ -355,7 +378,8 @@ class FrameProcessor:
                  preprocess_ms: float, inference_ms: float, t_post: float, before_post_ms: float) -> FrameResult:
         """Post-process one BEV into the :class:`FrameResult` (``t_post``: when post-processing began)."""
         post = postprocess(bev, spread, s.point_threshold, s.occupancy_resolution_m, s.occupancy_extent_m,
-                           s.field_of_view_deg, self.pipeline.config.confidence_map_for(s.steps, s.samples))
+                           s.field_of_view_deg, self.pipeline.config.confidence_map_for(s.steps, s.samples),
+                           threshold_far=s.point_threshold_far)
         postprocess_ms = (time.perf_counter() - t_post) * 1e3
         timings = FrameTimings(
             preprocess_ms=preprocess_ms,

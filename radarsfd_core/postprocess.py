@@ -11,7 +11,9 @@ the cell maxima are scattered from them (:func:`geometry.occupancy_cell_max_posi
 the touched cells are mapped. Any other BEV takes the dense form (every cell's pixel set gathered).
 
 Points: every BEV pixel strictly above the point threshold (:func:`geometry.point_mask`), at the
-(x, y, 0) of its polar node (:func:`geometry.polar_points_table`), in polar row-major order.
+(x, y, 0) of its polar node (:func:`geometry.polar_points_table`), in polar row-major order. The
+threshold is one value, or a ramp from ``threshold`` at 0 m to ``threshold_far`` at 10.8 m
+(:func:`geometry.point_threshold_rows`): each pixel is compared with its row's value.
 
 Confidence (the published ``intensity``): the ensemble mean times one minus the normalised
 ensemble spread, ``bev * (1 - spread / 0.5)`` clipped to [0, 1]. 0.5 is the largest standard
@@ -24,7 +26,9 @@ Occupancy: the BEV is mapped to a probability whose 0.5 sits at the point thresh
 does: every cell holding a point reads occupied (> 50), every other cell in the field of view and
 range reads free-ish (<= 50), everything outside is unknown (-1). The map is non-decreasing and
 computed element-wise, so the maximum over a cell's pixels commutes with it: the cell maxima are
-taken on the BEV and only those are mapped, bit-identical to mapping the whole image first.
+taken on the BEV and only those are mapped, bit-identical to mapping the whole image first. With a
+ramp the map differs from row to row, so each pixel is mapped with its own row's threshold first
+and the cells take the maxima of the probabilities.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ from radarsfd_core.radar.geometry import (
     occupancy_grid_from_cells,
     occupancy_lookup,
     point_mask,
+    point_threshold_rows,
     polar_points_table,
 )
 
@@ -74,14 +79,17 @@ def confidence_from_ensemble(bev: np.ndarray, spread: np.ndarray) -> np.ndarray:
     return np.clip(conf, 0.0, 1.0).astype(np.float32, copy=False)
 
 
-def occupancy_probability(bev: np.ndarray, threshold: float) -> np.ndarray:
+def occupancy_probability(bev: np.ndarray, threshold: float | np.ndarray) -> np.ndarray:
     """Map BEV values to occupancy probability with 0.5 at ``threshold`` (module docstring), float32.
 
     ``0.5 * bev / thr`` at or below the threshold, ``max(0.5 + 0.5 * (bev - thr) / (1 - thr),
     OCCUPIED_MIN)`` above, clipped to [0, 1]; evaluated in place, the upper branch only on the
-    (few) values above the threshold.
+    (few) values above the threshold. ``threshold`` may be an array that broadcasts against
+    ``bev`` (a per-row ramp, or one value per pixel): each value is then mapped with its own.
     """
     bev = np.asarray(bev, dtype=np.float32)
+    if np.ndim(threshold) > 0:
+        return _occupancy_probability_per_value(bev, np.asarray(threshold, dtype=np.float32))
     prob = np.multiply(bev, 0.5)
     if threshold > 0:
         np.divide(prob, threshold, out=prob)
@@ -97,6 +105,17 @@ def occupancy_probability(bev: np.ndarray, threshold: float) -> np.ndarray:
     return np.clip(prob, 0.0, 1.0, out=prob)
 
 
+def _occupancy_probability_per_value(bev: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+    """:func:`occupancy_probability` with a threshold array broadcast against ``bev``."""
+    thr = np.broadcast_to(threshold, bev.shape)
+    safe = np.where(thr > 0, thr, np.float32(1.0))
+    low = np.where(thr > 0, np.float32(0.5) * bev / safe, np.float32(0.0))
+    high = np.maximum(np.float32(0.5) + np.float32(0.5) * (bev - thr) / (np.float32(1.0) - thr),
+                      np.float32(OCCUPIED_MIN))
+    prob = np.where(bev > thr, high, low).astype(np.float32, copy=False)
+    return np.clip(prob, 0.0, 1.0, out=prob)
+
+
 def postprocess(
     bev: np.ndarray,
     spread: np.ndarray,
@@ -105,8 +124,12 @@ def postprocess(
     extent_m: float,
     field_of_view_deg: float,
     confidence_map: tuple[np.ndarray, np.ndarray] | None = None,
+    threshold_far: float | None = None,
 ) -> Postprocessed:
     """Threshold, points, confidence and occupancy of one float32 BEV ``(256, 512)`` and its spread.
+
+    ``threshold_far``: the threshold at 10.8 m of a ramp that starts at ``threshold`` at 0 m
+    (:func:`geometry.point_threshold_rows`); None is the constant ``threshold``.
 
     ``confidence_map``: knots ``(x, y)`` of the model's validated map from the raw confidence to the
     observed frequency of a lidar return within 0.1 m (``PipelineConfig.confidence_maps``); the
@@ -122,6 +145,10 @@ def postprocess(
         raise BevFormatError(f"bev: the model returned {int((~np.isfinite(bev)).sum())} NaN or infinite values")
     lookup = occupancy_lookup(N_RANGE, LIDAR_AZ_BINS, resolution_m, extent_m, field_of_view_deg)
     flat_bev = bev.reshape(-1)
+    rows = point_threshold_rows(threshold, threshold_far)
+    if not isinstance(rows, float):
+        polar, flat, occupancy = _threshold_ramp(bev, rows, lookup)
+        return _published(polar, flat, bev, spread, confidence_map, occupancy)
     positive = _positive_pixels(flat_bev) if threshold >= 0 else None
     if positive is not None:
         # a threshold >= 0 keeps no pixel <= 0, and a cell without a positive pixel reads 0
@@ -134,15 +161,53 @@ def postprocess(
         polar = mask_uint8(mask)
         flat = np.flatnonzero(mask)  # polar row-major order (nonzero is several times faster on bool than on uint8)
         cell_max = occupancy_cell_max(bev, lookup)
+    return _published(polar, flat, bev, spread, confidence_map, _occupancy(cell_max, threshold, lookup))
+
+
+def _published(polar: np.ndarray, flat: np.ndarray, bev: np.ndarray, spread: np.ndarray,
+               confidence_map: tuple[np.ndarray, np.ndarray] | None,
+               occupancy: OccupancyGridArray) -> Postprocessed:
+    """Points and intensity of the point pixels ``flat`` (polar row-major), with the polar image and grid."""
     points = polar_points_table(N_RANGE, LIDAR_AZ_BINS).take(flat, axis=0)
     point_spread = spread.reshape(-1).take(flat)
     if not np.isfinite(point_spread).all():
         raise BevFormatError("spread: the model returned NaN or infinite values at point pixels")
-    intensity = confidence_from_ensemble(flat_bev.take(flat), point_spread)
+    intensity = confidence_from_ensemble(bev.reshape(-1).take(flat), point_spread)
     if confidence_map is not None:
         intensity = np.interp(intensity, confidence_map[0], confidence_map[1]).astype(np.float32)
-    occupancy = _occupancy(cell_max, threshold, lookup)
     return Postprocessed(polar, points, intensity, occupancy)
+
+
+def _threshold_ramp(bev: np.ndarray, rows: np.ndarray, lookup: OccupancyLookup
+                    ) -> tuple[np.ndarray, np.ndarray, OccupancyGridArray]:
+    """Polar image, point pixels and grid of a per-row threshold ``rows`` ``(256, 1)`` (thresholds >= 0).
+
+    Each pixel is mapped to a probability with its own row's threshold before the cells take
+    their maxima (the per-row maps differ, so the maximum no longer commutes with the map). Where
+    few pixels are above 0 only those are visited: a pixel <= 0 is no point and maps to 0, as
+    every cell without a positive pixel reads.
+    """
+    flat_bev = bev.reshape(-1)
+    positive = _positive_pixels(flat_bev)
+    polar = np.zeros(_BEV_SHAPE, dtype=np.uint8)
+    if positive is not None:
+        values = flat_bev.take(positive)
+        pixel_thr = rows.reshape(-1).take(positive // LIDAR_AZ_BINS)
+        flat = positive[point_mask(values, pixel_thr)]
+        prob = np.zeros(flat_bev.size, dtype=np.float32)
+        prob[positive] = occupancy_probability(values, pixel_thr)
+        cell_prob = occupancy_cell_max_positive(prob, positive, lookup)
+        touched = np.flatnonzero(cell_prob > 0)
+        if touched.size * _SPARSE_ONE_IN < cell_prob.size:
+            grid = occupancy_grid_from_cells(cell_prob.take(touched), lookup, touched)
+        else:
+            grid = occupancy_grid_from_cells(cell_prob, lookup)
+    else:
+        mask = point_mask(bev, rows)
+        flat = np.flatnonzero(mask)
+        grid = occupancy_grid_from_cells(occupancy_cell_max(occupancy_probability(bev, rows), lookup), lookup)
+    polar.reshape(-1)[flat] = 255
+    return polar, flat, grid
 
 
 def _positive_pixels(flat_bev: np.ndarray) -> np.ndarray | None:

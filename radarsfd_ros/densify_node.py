@@ -126,6 +126,9 @@ PARAMETERS: dict[str, _Param] = {
     "point_threshold": _Param(-1.0, "BEV value (0..1) a pixel must exceed to become a point; < 0 = the model's "
                               "for the steps x samples in use",
                               -1.0, 1.0, setting="point_threshold", constraints="< 1"),
+    "point_threshold_far": _Param(-1.0, "the threshold at 10.8 m of a ramp from point_threshold at 0 m (linear in "
+                                  "range); < 0 = the model's ramp while point_threshold is the model's, else constant",
+                                  -1.0, 1.0, setting="point_threshold_far", constraints="< 1"),
     "light_threshold": _Param(0.05, "preprocessing: keep radar cells >= this fraction of the frame maximum (RadarHD 0.05)",
                               0.0, 1.0, setting="light_threshold"),
     "occupancy_resolution_m": _Param(0.05, "occupancy cell size, metres", 0.01, 1.0, setting="occupancy_resolution_m"),
@@ -307,6 +310,8 @@ class Densifier:
                 value = None if defaults else model_cfg.ensemble_size
             elif name == "point_threshold" and value < 0:
                 value = None  # the model's threshold for the steps / samples in use
+            elif name == "point_threshold_far" and value < 0:
+                value = None  # the model's ramp (or constant where point_threshold is given)
             elif name == "torch_threads" and defaults and value == 0:
                 value = None
             out[spec.setting] = value
@@ -424,7 +429,9 @@ class Densifier:
             values.update({f"last_{key}": value for key, value in self._last_timings.items()})
         s = self.processor.settings
         values.update(model=self.processor.model_name, model_dir=self._model_label, steps=s.steps,
-                      samples=s.samples, point_threshold=s.point_threshold, seed=s.seed)
+                      samples=s.samples, point_threshold=s.point_threshold,
+                      point_threshold_far="constant" if s.point_threshold_far is None else s.point_threshold_far,
+                      seed=s.seed)
         return status.level, status.message, values
 
     def publish_diagnostics(self) -> None:

@@ -2,6 +2,7 @@
 
     radarsfd calibrate-threshold --model models/radarsfd-cpu-s --every 10 --write
     radarsfd calibrate-threshold --model models/radarsfd-cpu-s --samples 4 --write   # K = 4's own threshold
+    radarsfd calibrate-threshold --model M --criterion cd+mhd --far-thresholds 0.5,0.7,0.9 --write  # + ramps
 
 Argparse over :func:`radarsfd_core.eval.threshold_calibration.calibrate_point_threshold`.
 """
@@ -20,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", type=Path, required=True, help="model directory (pipeline_config.json is updated with --write)")
     parser.add_argument("--radarhd", type=Path, default=None, help="RadarHD clone root (default: $RADARSFD_RADARHD or ../shared/radarhd)")
     parser.add_argument("--thresholds", default=",".join(map(str, DEFAULT_THRESHOLDS)), help="comma-separated candidates in [0, 1)")
+    parser.add_argument("--far-thresholds", default=None,
+                        help="comma-separated thresholds at 10.8 m: also try each ramp from a --thresholds value at "
+                             "0 m up to one of these (the model's default setting only)")
     parser.add_argument("--every", type=int, default=10, help="every N-th validation frame")
     parser.add_argument("--steps", type=int, default=None, help="sampling steps to calibrate (default: the model's)")
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K to calibrate (default: the model's)")
@@ -38,8 +42,14 @@ def run(args: argparse.Namespace) -> int:
         thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
     except ValueError:
         raise ConfigError(f"--thresholds: expected comma-separated numbers, got {args.thresholds!r}") from None
+    far_thresholds = None
+    if args.far_thresholds is not None:
+        try:
+            far_thresholds = [float(t) for t in args.far_thresholds.split(",") if t.strip()]
+        except ValueError:
+            raise ConfigError(f"--far-thresholds: expected comma-separated numbers, got {args.far_thresholds!r}") from None
     result = calibrate_point_threshold(args.model, args.radarhd, thresholds, every=args.every, write=args.write,
                                        progress=not args.no_progress, steps=args.steps, samples=args.samples,
-                                       seed=args.seed, criterion=args.criterion)
+                                       seed=args.seed, criterion=args.criterion, far_thresholds=far_thresholds)
     print(format_calibration(result))
     return 0

@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from radarsfd_core.errors import ConfigError
+from radarsfd_core.radar.geometry import point_threshold_rows
 from radarsfd_core.eval.reliability import DEFAULT_BINS, DEFAULT_RADIUS_M, ReliabilityCounts, fit_confidence_map, point_confidence_hits
 
 __all__ = ["ConfidenceCalibration", "calibrate_confidence", "format_confidence_calibration"]
@@ -64,10 +65,11 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
         raise ConfigError(f"bins: expected >= 2, got {bins}")
     processor = FrameProcessor(model_dir, steps=steps, samples=samples, seed=seed)
     s = processor.settings
+    threshold = point_threshold_rows(s.point_threshold, s.point_threshold_far)  # the points the setting publishes
     outputs = validation_outputs(processor, radarhd_root, every, progress)
     per_traj: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
     for bev, spread, lidar, traj in zip(outputs.bevs, outputs.spreads, outputs.lidars, outputs.frame_trajs):
-        per_traj.setdefault(traj, []).append(point_confidence_hits(bev, spread, s.point_threshold, lidar, radius_m))
+        per_traj.setdefault(traj, []).append(point_confidence_hits(bev, spread, threshold, lidar, radius_m))
     trajs = sorted(per_traj)
     if len(trajs) < 2:
         raise ConfigError(f"confidence calibration needs >= 2 validation trajectories, got {trajs}")
@@ -93,7 +95,8 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
     x, y = fit_confidence_map(_counts(conf_all, hit_all, bins))
     written = None
     key = setting_key(s.steps, s.samples)
-    result = dict(threshold=s.point_threshold, radius_m=radius_m, bins=bins, frames=len(outputs.bevs), every=every,
+    result = dict(threshold=s.point_threshold, **({} if s.point_threshold_far is None else
+                                                  {"threshold_far": s.point_threshold_far}), radius_m=radius_m, bins=bins, frames=len(outputs.bevs), every=every,
                   val_trajs=trajs, halves=halves, points=int(conf_all.size),
                   ece_raw=_counts(conf_all, hit_all, bins).ece(), ece_raw_heldout=raw_total / n_total,
                   ece_calibrated_heldout=calibrated_total / n_total)

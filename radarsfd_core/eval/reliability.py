@@ -36,6 +36,7 @@ from radarsfd_core.radar.geometry import (
     N_RANGE,
     occupancy_cell_max,
     occupancy_lookup,
+    point_mask,
     polar_points_table,
 )
 
@@ -124,16 +125,17 @@ def _check(name: str, arr: np.ndarray) -> np.ndarray:
     return a
 
 
-def point_confidence_hits(bev: np.ndarray, spread: np.ndarray, threshold: float, lidar_polar: np.ndarray,
+def point_confidence_hits(bev: np.ndarray, spread: np.ndarray, threshold: float | np.ndarray, lidar_polar: np.ndarray,
                           radius_m: float = DEFAULT_RADIUS_M) -> tuple[np.ndarray, np.ndarray]:
     """(raw confidence, correct) of one frame's points: BEV pixels above ``threshold``, confidence
     :func:`confidence_from_ensemble`, correct = a lidar pixel's node within ``radius_m`` (none
-    correct in a frame without lidar points)."""
+    correct in a frame without lidar points). ``threshold``: a float or a per-row ramp
+    (``geometry.point_threshold_rows``)."""
     bev = _check("bev", bev).astype(np.float32, copy=False)
     spread = _check("spread", spread).astype(np.float32, copy=False)
     lidar = _check("lidar_polar", lidar_polar)
     table = polar_points_table(N_RANGE, LIDAR_AZ_BINS)[:, :2]
-    flat = np.flatnonzero(bev.reshape(-1) > threshold)
+    flat = np.flatnonzero(point_mask(bev, threshold))
     conf = confidence_from_ensemble(bev.reshape(-1).take(flat), spread.reshape(-1).take(flat))
     lidar_flat = np.flatnonzero(lidar.reshape(-1) > 0)
     if flat.size == 0 or lidar_flat.size == 0:
@@ -143,7 +145,7 @@ def point_confidence_hits(bev: np.ndarray, spread: np.ndarray, threshold: float,
     return conf, dist <= radius_m
 
 
-def point_reliability_counts(bev: np.ndarray, spread: np.ndarray, threshold: float, lidar_polar: np.ndarray,
+def point_reliability_counts(bev: np.ndarray, spread: np.ndarray, threshold: float | np.ndarray, lidar_polar: np.ndarray,
                              counts: ReliabilityCounts, radius_m: float = DEFAULT_RADIUS_M,
                              confidence_map: tuple[np.ndarray, np.ndarray] | None = None) -> int:
     """Add one frame's points (BEV pixels above ``threshold``) to ``counts``; returns how many points.
@@ -159,18 +161,23 @@ def point_reliability_counts(bev: np.ndarray, spread: np.ndarray, threshold: flo
     return int(conf.size)
 
 
-def cell_reliability_counts(bev: np.ndarray, threshold: float, lidar_polar: np.ndarray, counts: ReliabilityCounts,
+def cell_reliability_counts(bev: np.ndarray, threshold: float | np.ndarray, lidar_polar: np.ndarray, counts: ReliabilityCounts,
                             resolution_m: float = 0.05, extent_m: float = RANGE_MAX_M,
                             field_of_view_deg: float = 2 * AZIMUTH_LIMIT_DEG) -> int:
     """Add one frame's visible occupancy cells to ``counts``; returns how many cells.
 
     Probability = the published one (:func:`occupancy_probability` of the cell's largest BEV
-    value); occupied = the cell holds a lidar pixel (the grid's own cell lookup).
+    value, or with a per-row ramp the largest of its pixels' probabilities, as
+    :func:`radarsfd_core.postprocess.postprocess` makes them); occupied = the cell holds a lidar
+    pixel (the grid's own cell lookup).
     """
     bev = _check("bev", bev).astype(np.float32, copy=False)
     lidar = _check("lidar_polar", lidar_polar)
     lookup = occupancy_lookup(N_RANGE, LIDAR_AZ_BINS, resolution_m, extent_m, field_of_view_deg)
-    prob = occupancy_probability(occupancy_cell_max(bev, lookup), threshold)
+    if np.ndim(threshold) > 0:
+        prob = occupancy_cell_max(occupancy_probability(bev, threshold), lookup)
+    else:
+        prob = occupancy_probability(occupancy_cell_max(bev, lookup), threshold)
     occupied = occupancy_cell_max((lidar > 0).astype(np.float32), lookup) > 0
     counts.add(prob, occupied)
     return int(prob.size)

@@ -11,6 +11,12 @@ accuracy bars, and a slightly higher threshold often buys a large MHD gain for a
 the one writer of that file), with the sweep under ``info.threshold_sweep``; another setting's
 threshold goes to ``point_thresholds["STEPSxK"]`` (sweep under ``info.threshold_sweeps``), which
 ``FrameProcessor`` uses whenever that setting runs with the model's threshold.
+
+``far_thresholds`` adds ramps to the candidates: a threshold that is NEAR at 0 m and rises
+linearly to FAR at 10.8 m (``geometry.point_threshold_rows``), for every NEAR of ``thresholds``
+and every FAR above it. A ramp that wins is written as ``point_threshold`` = NEAR and
+``point_threshold_far`` = FAR (a constant that wins writes ``point_threshold_far`` None). Ramps
+belong to the model's default setting only: the other settings keep one value each.
 """
 
 from __future__ import annotations
@@ -27,7 +33,8 @@ if TYPE_CHECKING:
     from radarsfd_core.frame_processing import FrameProcessor
 
 __all__ = ["CRITERIA", "DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold",
-           "check_criterion", "check_thresholds", "choose_threshold", "format_calibration", "validation_outputs"]
+           "check_criterion", "check_far_thresholds", "check_thresholds", "choose_threshold", "format_calibration",
+           "ramp_candidates", "ramp_key", "score_ramps", "validation_outputs"]
 
 DEFAULT_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3)
 #: how the sweep picks its threshold: the figure to minimise over the candidates
@@ -45,6 +52,8 @@ class ThresholdCalibration(NamedTuple):
     written_to: Path | None
     written_field: str | None = None  # "point_threshold" or 'point_thresholds["1x4"]': what was written
     criterion: str = "cd"
+    threshold_far: float | None = None  # the chosen ramp's far end; None = the constant ``threshold``
+    per_ramp: dict[tuple[float, float], dict[str, float]] | None = None  # (near, far) -> summary
 
 
 class ValidationOutputs(NamedTuple):
@@ -99,6 +108,40 @@ def check_criterion(criterion: str, name: str = "criterion") -> None:
         raise ConfigError(f"{name}: expected one of {sorted(CRITERIA)}, got {criterion!r}")
 
 
+def check_far_thresholds(far_thresholds: Sequence[float] | None) -> list[float]:
+    """Sorted unique far ends, each in [0, 1) (ConfigError otherwise); [] for None."""
+    if far_thresholds is None:
+        return []
+    return check_thresholds(far_thresholds)
+
+
+def ramp_candidates(thresholds: Sequence[float], far_thresholds: Sequence[float]) -> list[tuple[float, float]]:
+    """Every (near, far) pair with far above near: the ramps that rise with range."""
+    return [(near, far) for near in thresholds for far in far_thresholds if far > near]
+
+
+def ramp_key(near: float, far: float) -> str:
+    """The JSON key of a ramp in ``info.threshold_sweep.per_ramp``: ``"NEAR:FAR"``."""
+    return f"{near}:{far}"
+
+
+def score_ramps(bevs: Sequence[np.ndarray], lidars: Sequence[np.ndarray], ramps: Sequence[tuple[float, float]],
+                progress: bool = True) -> dict[tuple[float, float], dict[str, float]]:
+    """RadarHD summaries of each (near, far) ramp over the frames (each lidar's points indexed once)."""
+    from tqdm import tqdm
+
+    from radarsfd_core.eval.metrics import score_polar_predictions, summarize
+    from radarsfd_core.radar.geometry import point_threshold_rows, polar_uint8
+
+    rows = {ramp: point_threshold_rows(*ramp) for ramp in ramps}
+    scores: dict[tuple[float, float], list] = {ramp: [] for ramp in ramps}
+    for bev, lidar in tqdm(list(zip(bevs, lidars)), desc="ramps", unit="frame", disable=not progress):
+        frame = score_polar_predictions({ramp: polar_uint8(bev, rows[ramp]) for ramp in ramps}, lidar)
+        for ramp, score in frame.items():
+            scores[ramp].append(score)
+    return {ramp: summarize(s) for ramp, s in scores.items()}
+
+
 def choose_threshold(per_threshold: dict[float, dict[str, float]], criterion: str = "cd") -> float:
     """The candidate whose RadarHD summary minimises ``criterion`` (:data:`CRITERIA`; first on ties)."""
     check_criterion(criterion)
@@ -116,8 +159,12 @@ def calibrate_point_threshold(
     samples: int | None = None,
     seed: int = 0,
     criterion: str = "cd",
+    far_thresholds: Sequence[float] | None = None,
 ) -> ThresholdCalibration:
     """Sweep ``thresholds`` on the validation frames of ``radarhd_root`` (module docstring).
+
+    ``far_thresholds``: also sweep the ramps from each threshold up to each of these (the model's
+    default setting only; ConfigError for another).
 
     ``steps`` / ``samples``: the sampling setting to calibrate (default: the model's). ``write``
     stores the model's default setting's threshold as ``point_threshold``, another setting's as its
@@ -128,25 +175,44 @@ def calibrate_point_threshold(
     from radarsfd_core.training.validation import score_thresholds
 
     candidates = check_thresholds(thresholds)
+    fars = check_far_thresholds(far_thresholds)
     check_criterion(criterion)
     if every < 1:
         raise ConfigError(f"every: expected >= 1, got {every}")
     # checks the model directory and the setting before any data is read
     processor = FrameProcessor(model_dir, steps=steps, samples=samples, seed=seed)
+    config = processor.pipeline.config
+    is_default = (processor.settings.steps, processor.settings.samples) == (config.num_inference_steps,
+                                                                            config.ensemble_size)
+    ramps = ramp_candidates(candidates, fars)
+    if fars and not is_default:
+        raise ConfigError(f"far_thresholds: a ramp belongs to the model's default setting "
+                          f"({config.num_inference_steps} x {config.ensemble_size}); other settings keep one threshold")
+    if fars and not ramps:
+        raise ConfigError(f"far_thresholds: none of {fars} is above a threshold of {candidates}: no ramp rises")
     outputs = validation_outputs(processor, radarhd_root, every, progress)
     sweep: dict[str, Any] = score_thresholds(outputs.bevs, outputs.lidars, candidates)
+    per_ramp = score_ramps(outputs.bevs, outputs.lidars, ramps, progress) if ramps else {}
     frames, val_trajs = len(outputs.bevs), outputs.val_trajs
     best = choose_threshold(sweep["per_threshold"], criterion)
+    best_far = None
+    if per_ramp:
+        ramp = min(per_ramp, key=lambda r: CRITERIA[criterion](per_ramp[r]))
+        if CRITERIA[criterion](per_ramp[ramp]) < CRITERIA[criterion](sweep["per_threshold"][best]):
+            best, best_far = ramp
     written = written_field = None
     if write:
         config = load_pipeline_config(processor.model_dir)
         key = setting_key(processor.settings.steps, processor.settings.samples)
         record = {"frames": frames, "val_trajs": list(val_trajs), "every": every, "criterion": criterion,
                   "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()}}
-        if (processor.settings.steps, processor.settings.samples) == (config.num_inference_steps, config.ensemble_size):
-            # the model's default setting: its point_threshold
-            updated = replace(config, point_threshold=best, info={**config.info, "threshold_sweep": record})
-            written_field = "point_threshold"
+        if per_ramp:
+            record["per_ramp"] = {ramp_key(*r): v for r, v in per_ramp.items()}
+        if is_default:
+            # the model's default setting: its point_threshold (and the ramp's far end, or None)
+            updated = replace(config, point_threshold=best, point_threshold_far=best_far,
+                              info={**config.info, "threshold_sweep": record})
+            written_field = "point_threshold" if best_far is None else "point_threshold, point_threshold_far"
         else:  # another setting: its own entry, the default's threshold untouched
             sweeps = {**config.info.get("threshold_sweeps", {}), key: record}
             written_field = f"point_thresholds[{key!r}]"
@@ -154,7 +220,7 @@ def calibrate_point_threshold(
                               info={**config.info, "threshold_sweeps": sweeps})
         written = write_pipeline_config(processor.model_dir, updated)
     return ThresholdCalibration(best, sweep["per_threshold"], frames, list(val_trajs), every, written,
-                                written_field, criterion)
+                                written_field, criterion, best_far, per_ramp or None)
 
 
 def format_calibration(result: ThresholdCalibration) -> str:
@@ -162,9 +228,20 @@ def format_calibration(result: ThresholdCalibration) -> str:
     lines = [f"{result.frames} validation frames (every {result.every}th) of trajectories {result.val_trajs}, "
              f"lowest {result.criterion.upper()} wins"]
     for thr, m in result.per_threshold.items():
-        mark = " <- best" if thr == result.threshold else ""
+        mark = " <- best" if thr == result.threshold and result.threshold_far is None else ""
         lines.append(f"  threshold {thr:<6} CD {m['cd_mean']:.4f} / {m['cd_median']:.4f}  "
                      f"MHD {m['mhd_mean']:.4f} / {m['mhd_median']:.4f}{mark}")
+    if result.per_ramp:
+        score = CRITERIA[result.criterion]
+        ranked = sorted(result.per_ramp, key=lambda r: score(result.per_ramp[r]))
+        lines.append(f"{len(ranked)} ramps (threshold at 0 m -> at 10.8 m), the best {min(10, len(ranked))}:")
+        for near, far in ranked[:10]:
+            m = result.per_ramp[(near, far)]
+            mark = " <- best" if (near, far) == (result.threshold, result.threshold_far) else ""
+            lines.append(f"  ramp {near:<6} -> {far:<6} CD {m['cd_mean']:.4f} / {m['cd_median']:.4f}  "
+                         f"MHD {m['mhd_mean']:.4f} / {m['mhd_median']:.4f}{mark}")
     if result.written_to is not None:
-        lines.append(f"wrote {result.written_field} {result.threshold} to {result.written_to}")
+        chosen = (f"{result.threshold}" if result.threshold_far is None
+                  else f"{result.threshold} -> {result.threshold_far}")
+        lines.append(f"wrote {result.written_field} {chosen} to {result.written_to}")
     return "\n".join(lines)

@@ -50,6 +50,7 @@ __all__ = [
     "polar_uint8",
     "polar_to_cartesian_image",
     "point_mask",
+    "point_threshold_rows",
     "points_to_polar_image",
 ]
 
@@ -77,15 +78,31 @@ def cartesian_axes() -> tuple[np.ndarray, np.ndarray]:
     return np.linspace(0.0, RANGE_MAX_M, CART_X_BINS), np.linspace(-RANGE_MAX_M, RANGE_MAX_M, CART_Y_BINS)
 
 
-def point_mask(bev: np.ndarray, threshold: float) -> np.ndarray:
+def point_threshold_rows(near: float, far: float | None, n_range: int = N_RANGE) -> float | np.ndarray:
+    """The point threshold of each polar row: ``near`` at 0 m rising linearly to ``far`` at 10.8 m.
+
+    Why: the scored raster is cartesian, so a far polar pixel covers more of it than a near one,
+    and the model's range uncertainty grows with range; a threshold that rises with range keeps
+    near returns and drops far guesses. ``far`` None (or equal to ``near``) is the constant
+    threshold, returned as the float itself so the comparison is the scalar one; otherwise a
+    float32 ``(n_range, 1)`` column that broadcasts over a BEV or a batch of them.
+    """
+    if far is None or float(far) == float(near):
+        return float(near)
+    frac = np.linspace(0.0, 1.0, n_range, dtype=np.float64)[:, None]
+    return (float(near) + (float(far) - float(near)) * frac).astype(np.float32)
+
+
+def point_mask(bev: np.ndarray, threshold: float | np.ndarray) -> np.ndarray:
     """The one thresholding rule of a predicted BEV: True where ``bev > threshold`` (bool, any shape).
 
-    Its True pixels are the published points, and :func:`polar_uint8` is its image form.
+    ``threshold``: a float, or :func:`point_threshold_rows`'s per-row column. Its True pixels are
+    the published points, and :func:`polar_uint8` is its image form.
     """
     return np.asarray(bev) > threshold
 
 
-def polar_uint8(bev: np.ndarray, threshold: float) -> np.ndarray:
+def polar_uint8(bev: np.ndarray, threshold: float | np.ndarray) -> np.ndarray:
     """uint8 255 where :func:`point_mask` holds (``bev > threshold``), else 0.
 
     This image is what the RadarHD protocol scores and what the published points are made of;

@@ -24,6 +24,7 @@ from radarsfd_core.radar.geometry import (
     occupancy_cell_max_positive,
     occupancy_from_polar,
     occupancy_lookup,
+    point_threshold_rows,
     polar_axes,
     polar_uint8,
 )
@@ -255,3 +256,77 @@ def test_occupancy_defaults_to_what_the_radar_sees():
     default = occupancy_from_polar(np.zeros((256, 512), np.float32))
     np.testing.assert_array_equal(default.data, occupancy_from_polar(
         np.zeros((256, 512), np.float32), field_of_view_deg=2 * AZIMUTH_LIMIT_DEG).data)
+
+
+# ---------------------------------------------------------------- a threshold that rises with range
+def _reference_ramp(bev: np.ndarray, spread: np.ndarray, near: float, far: float, resolution_m: float,
+                    extent_m: float, fov_deg: float):
+    """Row by row with the constant-threshold reference: each range row has its own threshold and map."""
+    rows = near + (far - near) * np.linspace(0.0, 1.0, bev.shape[0])
+    thr = rows.astype(np.float32)
+    mask = np.stack([bev[i] > thr[i] for i in range(bev.shape[0])])
+    prob = np.stack([occupancy_probability(bev[i], float(thr[i])) for i in range(bev.shape[0])])
+    ranges, azimuths = polar_axes(256, 512)
+    ri, ai = np.nonzero(mask)
+    points = np.zeros((len(ri), 3), dtype=np.float32)
+    points[:, 0] = ranges[ri] * np.cos(azimuths[ai])
+    points[:, 1] = ranges[ri] * np.sin(azimuths[ai])
+    intensity = confidence_from_ensemble(bev[ri, ai], spread[ri, ai])
+    occ, origin = _ref_occupancy(prob, resolution_m, extent_m, fov_deg)
+    return np.where(mask, 255, 0).astype(np.uint8), points, intensity, occ, origin
+
+
+def _assert_ramp_identical(bev: np.ndarray, spread: np.ndarray, near: float, far: float, grid) -> None:
+    bev, spread = bev.astype(np.float32), spread.astype(np.float32)
+    polar, points, intensity, occ, origin = _reference_ramp(bev, spread, near, far, *grid)
+    out = postprocess(bev, spread, near, *grid, threshold_far=far)
+    np.testing.assert_array_equal(out.polar_uint8, polar)
+    np.testing.assert_array_equal(out.points, points)
+    np.testing.assert_array_equal(out.intensity, intensity)
+    np.testing.assert_array_equal(out.occupancy.data, occ)
+    assert out.occupancy.origin_xy == origin
+
+
+RAMPS = [(0.02, 0.7), (0.0, 0.5), (0.3, 0.6), (0.6, 0.2)]
+
+
+def test_ramp_threshold_rows_run_from_near_to_far():
+    rows = point_threshold_rows(0.02, 0.7)
+    assert rows.shape == (256, 1) and rows.dtype == np.float32
+    assert rows[0, 0] == np.float32(0.02) and rows[-1, 0] == np.float32(0.7)
+    assert np.all(np.diff(rows[:, 0]) > 0)
+    # no far end, or the same one, is the constant threshold itself (the scalar comparison)
+    assert point_threshold_rows(0.4, None) == 0.4 and point_threshold_rows(0.4, 0.4) == 0.4
+
+
+def test_ramp_equals_the_row_by_row_reference_on_real_frames(real_bevs):
+    for bev, spread in real_bevs:
+        for near, far in RAMPS:
+            for grid in GRIDS[:2]:
+                _assert_ramp_identical(bev, spread, near, far, grid)
+
+
+@pytest.mark.parametrize("positive_fraction", [0.02, 0.3])
+def test_ramp_sparse_and_dense_forms_equal_the_reference(positive_fraction):
+    rng = np.random.default_rng(11)
+    bev = np.where(rng.random((256, 512)) < positive_fraction, rng.random((256, 512)), 0.0).astype(np.float32)
+    bev[rng.random((256, 512)) < 0.01] = -0.2
+    spread = (rng.random((256, 512)) * 0.5).astype(np.float32)
+    assert (_positive_pixels(bev.reshape(-1)) is not None) == (positive_fraction < 0.25)
+    for near, far in RAMPS:
+        for grid in GRIDS:
+            _assert_ramp_identical(bev, spread, near, far, grid)
+
+
+def test_a_ramp_keeps_a_near_value_that_it_drops_far_away():
+    bev = np.zeros((256, 512), dtype=np.float32)
+    bev[10, 256] = bev[250, 256] = 0.5  # the same value near (0.4 m) and far (10.6 m)
+    spread = np.zeros_like(bev)
+    constant = postprocess(bev, spread, 0.4, 0.05, RANGE_MAX_M, 140.0)
+    ramp = postprocess(bev, spread, 0.02, 0.05, RANGE_MAX_M, 140.0, threshold_far=0.7)
+    assert len(constant.points) == 2
+    assert len(ramp.points) == 1 and ramp.points[0, 0] < 1.0
+    occupied_ramp, occupied_constant = ramp.occupancy.data > 50, constant.occupancy.data > 50
+    # the near pixel's cells stay occupied; the far one's are no longer
+    assert occupied_ramp.any() and np.all(occupied_constant[occupied_ramp])
+    assert occupied_constant.sum() > occupied_ramp.sum()

@@ -67,6 +67,10 @@ class PipelineConfig:
     init_noise: Literal["gaussian", "zero"] = "gaussian"
     #: a BEV pixel > point_threshold (0..1) becomes a point; chosen on validation by the trainer
     point_threshold: float = 0.5
+    #: the threshold at 10.8 m of a ramp from ``point_threshold`` at 0 m (linear in range,
+    #: ``geometry.point_threshold_rows``); None = constant. It belongs to ``point_threshold``: a
+    #: setting with its own ``point_thresholds`` entry keeps a constant threshold
+    point_threshold_far: float | None = None
     #: thresholds chosen on validation for other sampling settings, keyed ``"STEPSxK"`` (``"1x4"``):
     #: a K-sample mean is not near-binary like one sample, so its best cut differs
     point_thresholds: dict[str, float] = field(default_factory=dict)
@@ -95,6 +99,9 @@ class PipelineConfig:
             )
         if not 0.0 <= float(self.point_threshold) < 1.0:
             raise ConfigError(f"point_threshold: expected in [0, 1), got {self.point_threshold}")
+        far = self.point_threshold_far
+        if far is not None and (isinstance(far, bool) or not isinstance(far, (int, float)) or not 0.0 <= float(far) < 1.0):
+            raise ConfigError(f"point_threshold_far: expected None or a number in [0, 1), got {far!r}")
         if not isinstance(self.point_thresholds, dict):
             raise ConfigError(f"point_thresholds: expected a mapping 'STEPSxK' -> threshold, got {self.point_thresholds!r}")
         for key, value in self.point_thresholds.items():
@@ -118,6 +125,13 @@ class PipelineConfig:
     def threshold_for(self, steps: int, samples: int) -> float:
         """The threshold chosen for ``steps`` x ``samples``: its own entry, else :attr:`point_threshold`."""
         return float(self.point_thresholds.get(setting_key(steps, samples), self.point_threshold))
+
+    def threshold_far_for(self, steps: int, samples: int) -> float | None:
+        """The far end of ``steps`` x ``samples``' threshold ramp: :attr:`point_threshold_far` where
+        the setting uses :attr:`point_threshold`, None (constant) where it has its own entry."""
+        if setting_key(steps, samples) in self.point_thresholds or self.point_threshold_far is None:
+            return None
+        return float(self.point_threshold_far)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PipelineConfig":
