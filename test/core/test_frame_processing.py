@@ -126,3 +126,44 @@ def test_loads_saved_model_and_defaults_from_it(tmp_path, cube):
     assert (fp.settings.steps, fp.settings.samples, fp.settings.point_threshold) == (2, 3, 0.09)
     assert fp.model_name == "m" and fp.model_dir == tmp_path / "m"
     assert fp.process_adc(cube).points.shape[1] == 3
+
+
+def test_the_threshold_ramp_follows_the_model_until_a_threshold_is_given(tmp_path):
+    """The model's ramp comes with the model's threshold; an explicit threshold alone is constant; an
+    explicit far end sticks until None; a setting with its own threshold is constant."""
+    from dataclasses import replace
+
+    pipe = make_tiny_pipeline(0)
+    pipe.config = replace(pipe.config, point_threshold=0.05, point_threshold_far=0.6, point_thresholds={"1x4": 0.3})
+    proc = FrameProcessor(pipe)
+    assert (proc.settings.point_threshold, proc.settings.point_threshold_far) == (0.05, 0.6)
+    s = proc.update(samples=4)
+    assert (s.point_threshold, s.point_threshold_far) == (0.3, None)
+    s = proc.update(samples=1)
+    assert (s.point_threshold, s.point_threshold_far) == (0.05, 0.6)
+    s = proc.update(point_threshold=0.2)
+    assert (s.point_threshold, s.point_threshold_far) == (0.2, None)
+    s = proc.update(point_threshold_far=0.8)
+    assert (s.point_threshold, s.point_threshold_far) == (0.2, 0.8)
+    s = proc.update(point_threshold=None)  # the model's near end, the given far end
+    assert (s.point_threshold, s.point_threshold_far) == (0.05, 0.8)
+    s = proc.update(point_threshold_far=None)
+    assert (s.point_threshold, s.point_threshold_far) == (0.05, 0.6)
+    assert FrameProcessor(pipe, point_threshold=0.1).settings.point_threshold_far is None
+    assert FrameProcessor(pipe, point_threshold_far=0.9).settings.point_threshold == 0.05
+    with pytest.raises(ConfigError, match="point_threshold_far"):
+        proc.update(point_threshold_far=1.0)
+    with pytest.raises(ConfigError, match="point_threshold_far"):
+        FrameProcessor(pipe, point_threshold_far=-0.5)
+
+
+def test_a_ramp_publishes_exactly_the_pixels_above_their_rows_threshold(cube):
+    from radarsfd_core.radar.geometry import point_threshold_rows
+
+    proc = FrameProcessor(make_tiny_pipeline(0), point_threshold=0.1, point_threshold_far=0.9)
+    r = proc.process_adc(cube)
+    expected = r.bev > point_threshold_rows(0.1, 0.9)
+    np.testing.assert_array_equal(r.polar_uint8 > 0, expected)
+    assert len(r.points) == int(expected.sum()) and r.settings.point_threshold_far == 0.9
+    constant = FrameProcessor(make_tiny_pipeline(0), point_threshold=0.1).process_adc(cube)
+    assert len(constant.points) > len(r.points)

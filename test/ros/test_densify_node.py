@@ -230,6 +230,29 @@ def test_runtime_parameters_validate_then_apply(node, probe, local, sim_frames):
     assert latest_diagnostics(probe, time.monotonic())["seed"] == "0"
 
 
+def test_point_threshold_far_makes_the_threshold_a_ramp(node, probe, local, sim_frames):
+    """The node's point_threshold_far publishes what FrameProcessor's ramp does; < 0 returns to the constant.
+
+    The tiny model's values above THRESHOLD lie just above it, so a far end a little above it drops some."""
+    cube, far = sim_frames[2].cube, THRESHOLD + 0.0005
+    ramp = FrameProcessor(local.pipeline, point_threshold=THRESHOLD, point_threshold_far=far, samples=SAMPLES).process_adc(cube)
+    assert 0 < len(ramp.points) < len(local.process_adc(cube).points)  # the ramp drops some far points here
+    assert all(r.successful for r in set_params(probe, point_threshold_far=far))
+    try:
+        msg = image_from_cube(cube, fresh_header("radar_link"))
+        cloud, grid = send(probe, probe.adc, msg, node)
+        assert_cloud_matches(cloud, ramp, "radar_link", msg.header.stamp)
+        assert_grid_marks(grid, ramp.points, "radar_link", msg.header.stamp)
+        assert latest_diagnostics(probe, time.monotonic())["point_threshold_far"] == str(far)
+    finally:
+        assert all(r.successful for r in set_params(probe, point_threshold_far=-1.0))
+    (bad,) = set_params(probe, point_threshold_far=1.0)
+    assert not bad.successful and "point_threshold_far" in bad.reason
+    msg = image_from_cube(cube, fresh_header("radar_link"))
+    cloud, _ = send(probe, probe.adc, msg, node)
+    assert_cloud_matches(cloud, local.process_adc(cube), "radar_link", msg.header.stamp)
+
+
 BAD_INPUTS = {
     "adc encoding": ("adc", lambda m: setattr(m, "encoding", "16UC2"), "encoding"),
     "adc size": ("adc", lambda m: (setattr(m, "height", 100), setattr(m, "data", bytes(m.data)[: 100 * m.step])), "height x width"),

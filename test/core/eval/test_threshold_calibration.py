@@ -113,3 +113,35 @@ def test_validation_sweeps_choose_their_threshold_by_the_configured_criterion():
     assert score_thresholds([np.clip(bev, 0, 1)], [lidar], thresholds)["threshold"] == 0.7
     by_both = score_thresholds([np.clip(bev, 0, 1)], [lidar], thresholds, "cd+mhd")
     assert by_both["threshold"] == 0.8 and by_both["mhd_mean"] == by_both["per_threshold"][0.8]["mhd_mean"]
+
+
+def test_far_thresholds_add_ramps_and_write_the_best(radarhd_root, model_dir, capsys):
+    """Ramps from each threshold up to each far end compete with the constants; the winner is written
+    as point_threshold (and point_threshold_far, or None for a constant), with every ramp's figures."""
+    from radarsfd_core.eval.threshold_calibration import CRITERIA
+
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "400",
+                 "--thresholds", "0.05,0.3", "--far-thresholds", "0.2,0.6", "--criterion", "cd+mhd", "--write",
+                 "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "3 ramps (threshold at 0 m -> at 10.8 m)" in printed
+    after = load_pipeline_config(model_dir)
+    sweep = after.info["threshold_sweep"]
+    assert sorted(sweep["per_ramp"]) == ["0.05:0.2", "0.05:0.6", "0.3:0.6"]  # only far ends above the near one
+    score = {**{(float(k), None): CRITERIA["cd+mhd"](v) for k, v in sweep["per_threshold"].items()},
+             **{tuple(map(float, k.split(":"))): CRITERIA["cd+mhd"](v) for k, v in sweep["per_ramp"].items()}}
+    assert (after.point_threshold, after.point_threshold_far) == min(score, key=score.get)
+    assert sweep["per_ramp"]["0.05:0.6"] != sweep["per_threshold"]["0.05"]  # a ramp is scored as itself
+
+
+def test_far_thresholds_are_refused_where_no_ramp_can_be(model_dir, capsys):
+    original = (model_dir / PIPELINE_CONFIG_NAME).read_text()
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--thresholds", "0.3", "--far-thresholds", "0.6",
+                 "--samples", "4", "--write"]) == 2
+    assert "a ramp belongs to the model's default setting" in capsys.readouterr().err
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--thresholds", "0.3,0.5", "--far-thresholds",
+                 "0.2", "--write"]) == 2
+    assert "no ramp rises" in capsys.readouterr().err
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--far-thresholds", "x"]) == 2
+    assert "--far-thresholds: expected comma-separated numbers" in capsys.readouterr().err
+    assert (model_dir / PIPELINE_CONFIG_NAME).read_text() == original

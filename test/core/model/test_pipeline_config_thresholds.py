@@ -24,3 +24,17 @@ def test_threshold_for_uses_the_settings_entry_else_the_default():
 def test_bad_tables_are_refused_naming_the_entry(table, message):
     with pytest.raises(ConfigError, match=message):
         PipelineConfig.from_dict({"point_thresholds": table})
+
+
+def test_the_far_end_of_the_ramp_belongs_to_point_threshold():
+    cfg = PipelineConfig(point_threshold=0.02, point_threshold_far=0.7, point_thresholds={"1x4": 0.3}).validate()
+    assert cfg.threshold_far_for(1, 1) == 0.7 and cfg.threshold_far_for(2, 1) == 0.7  # settings on point_threshold
+    assert cfg.threshold_far_for(1, 4) is None  # a setting with its own threshold keeps it constant
+    assert PipelineConfig(point_threshold=0.4).validate().threshold_far_for(1, 1) is None
+    assert PipelineConfig.from_dict({"point_threshold": 0.05}).point_threshold_far is None  # older files load
+
+
+@pytest.mark.parametrize("far", [1.0, -0.1, "0.7", True])
+def test_a_bad_far_threshold_is_refused_naming_it(far):
+    with pytest.raises(ConfigError, match="point_threshold_far"):
+        PipelineConfig.from_dict({"point_threshold": 0.05, "point_threshold_far": far})
