@@ -33,7 +33,8 @@ and the cells take the maxima of the probabilities.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from functools import lru_cache
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -41,6 +42,7 @@ from radarsfd_core.errors import BevFormatError
 from radarsfd_core.radar.geometry import (
     LIDAR_AZ_BINS,
     N_RANGE,
+    RANGE_MAX_M,
     OccupancyGridArray,
     OccupancyLookup,
     mask_uint8,
@@ -53,7 +55,8 @@ from radarsfd_core.radar.geometry import (
     polar_points_table,
 )
 
-__all__ = ["OCCUPIED_MIN", "Postprocessed", "confidence_from_ensemble", "occupancy_probability", "postprocess"]
+__all__ = ["OCCUPIED_MIN", "ConfidenceMap", "Postprocessed", "as_confidence_map", "confidence_from_ensemble",
+           "occupancy_probability", "postprocess"]
 
 #: occupancy probability given at least to a cell holding a point (reads as 51 %, "occupied")
 OCCUPIED_MIN = 0.51
@@ -71,6 +74,49 @@ class Postprocessed(NamedTuple):
     points: np.ndarray  # float32 (N, 3) x, y, z metres, sensor frame, z = 0, polar row-major order
     intensity: np.ndarray  # float32 (N,) confidence in [0, 1] of each point
     occupancy: OccupancyGridArray  # int8 [rows = y, cols = x], origin = corner of cell (0, 0)
+
+
+class ConfidenceMap(NamedTuple):
+    """A validated map raw confidence -> observed frequency of a lidar return near the point.
+
+    ``x`` / ``y``: the knots of one non-decreasing map (``np.interp``). With ``range_edges_m`` (R + 1
+    increasing edges from 0 m) and ``range_knots`` (R knot pairs), a point is mapped by the knots
+    of the range band it lies in: where a point is says as much about whether it is right as its
+    value does (near points are right more often), which one map of the value cannot show.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    range_edges_m: np.ndarray | None = None
+    range_knots: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+
+    def apply(self, raw: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """float32 mapped confidence of points with raw confidence ``raw`` on polar range rows ``rows``."""
+        raw = np.asarray(raw, dtype=np.float32)
+        if self.range_edges_m is None:
+            return np.interp(raw, self.x, self.y).astype(np.float32)
+        band = _row_bands(tuple(float(e) for e in self.range_edges_m)).take(np.asarray(rows, dtype=np.int64))
+        out = np.empty(raw.shape, dtype=np.float32)
+        for b, (bx, by) in enumerate(self.range_knots):
+            sel = np.flatnonzero(band == b)
+            if sel.size:
+                out[sel] = np.interp(raw.take(sel), bx, by)
+        return out
+
+
+def as_confidence_map(value: "ConfidenceMap | Sequence[np.ndarray] | None") -> ConfidenceMap | None:
+    """A :class:`ConfidenceMap` from one, or from a plain ``(x, y)`` knot pair (None stays None)."""
+    if value is None or isinstance(value, ConfidenceMap):
+        return value
+    x, y = value
+    return ConfidenceMap(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+
+
+@lru_cache(maxsize=8)
+def _row_bands(edges_m: tuple[float, ...]) -> np.ndarray:
+    """The range band of each polar row (``linspace(0, 10.8, 256)``), for edges ``edges_m``."""
+    ranges = np.linspace(0.0, RANGE_MAX_M, N_RANGE)
+    return np.clip(np.searchsorted(np.asarray(edges_m), ranges, side="right") - 1, 0, len(edges_m) - 2)
 
 
 def confidence_from_ensemble(bev: np.ndarray, spread: np.ndarray) -> np.ndarray:
@@ -123,7 +169,7 @@ def postprocess(
     resolution_m: float,
     extent_m: float,
     field_of_view_deg: float,
-    confidence_map: tuple[np.ndarray, np.ndarray] | None = None,
+    confidence_map: ConfidenceMap | tuple[np.ndarray, np.ndarray] | None = None,
     threshold_far: float | None = None,
 ) -> Postprocessed:
     """Threshold, points, confidence and occupancy of one float32 BEV ``(256, 512)`` and its spread.
@@ -131,9 +177,10 @@ def postprocess(
     ``threshold_far``: the threshold at 10.8 m of a ramp that starts at ``threshold`` at 0 m
     (:func:`geometry.point_threshold_rows`); None is the constant ``threshold``.
 
-    ``confidence_map``: knots ``(x, y)`` of the model's validated map from the raw confidence to the
-    observed frequency of a lidar return within 0.1 m (``PipelineConfig.confidence_maps``); the
-    published intensity is then ``np.interp(raw, x, y)``. None publishes the raw confidence.
+    ``confidence_map``: the model's validated map from the raw confidence to the observed frequency
+    of a lidar return within 0.1 m (``PipelineConfig.confidence_map_for``: a :class:`ConfidenceMap`,
+    per range band where the model carries bands; a plain ``(x, y)`` knot pair is one map). None
+    publishes the raw confidence.
 
     Raises BevFormatError on a wrong shape or non-finite values (a broken model output), naming them.
     """
@@ -165,7 +212,7 @@ def postprocess(
 
 
 def _published(polar: np.ndarray, flat: np.ndarray, bev: np.ndarray, spread: np.ndarray,
-               confidence_map: tuple[np.ndarray, np.ndarray] | None,
+               confidence_map: ConfidenceMap | tuple[np.ndarray, np.ndarray] | None,
                occupancy: OccupancyGridArray) -> Postprocessed:
     """Points and intensity of the point pixels ``flat`` (polar row-major), with the polar image and grid."""
     points = polar_points_table(N_RANGE, LIDAR_AZ_BINS).take(flat, axis=0)
@@ -174,7 +221,7 @@ def _published(polar: np.ndarray, flat: np.ndarray, bev: np.ndarray, spread: np.
         raise BevFormatError("spread: the model returned NaN or infinite values at point pixels")
     intensity = confidence_from_ensemble(bev.reshape(-1).take(flat), point_spread)
     if confidence_map is not None:
-        intensity = np.interp(intensity, confidence_map[0], confidence_map[1]).astype(np.float32)
+        intensity = as_confidence_map(confidence_map).apply(intensity, flat // LIDAR_AZ_BINS)
     return Postprocessed(polar, points, intensity, occupancy)
 
 

@@ -2,6 +2,7 @@
 
     radarsfd calibrate-confidence --model models/radarsfd-cpu-s --write
     radarsfd calibrate-confidence --model models/radarsfd-cpu-s --samples 4 --write
+    radarsfd calibrate-confidence --model M --range-bands 10 --write   # one map per 1.08 m range band
 
 Argparse over :func:`radarsfd_core.eval.confidence_calibration.calibrate_confidence` (validation split only).
 """
@@ -20,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K (default: the model's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--radius", type=float, default=0.1, help="a point is right when lidar lies within this many metres")
+    parser.add_argument("--range-bands", type=int, default=0,
+                        help="also fit one map per band of this many equal range bands (0-10.8 m): a point's range "
+                             "says as much about its correctness as its value; 0 = the value map alone")
     parser.add_argument("--write", action="store_true", help="store the map in the model's pipeline_config.json")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -28,6 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from radarsfd_core.eval.confidence_calibration import calibrate_confidence, format_confidence_calibration
 
     result = calibrate_confidence(args.model, args.radarhd, args.every, args.steps, args.samples, args.seed,
-                                  radius_m=args.radius, write=args.write, progress=not args.no_progress)
+                                  radius_m=args.radius, write=args.write, progress=not args.no_progress,
+                                  range_bands=args.range_bands)
     print(format_confidence_calibration(result))
     return 0

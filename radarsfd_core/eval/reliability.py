@@ -28,7 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from radarsfd_core.errors import BevFormatError
-from radarsfd_core.postprocess import confidence_from_ensemble, occupancy_probability
+from radarsfd_core.postprocess import ConfidenceMap, as_confidence_map, confidence_from_ensemble, occupancy_probability
 from radarsfd_core.radar.geometry import (
     AZIMUTH_LIMIT_DEG,
     LIDAR_AZ_BINS,
@@ -126,11 +126,11 @@ def _check(name: str, arr: np.ndarray) -> np.ndarray:
 
 
 def point_confidence_hits(bev: np.ndarray, spread: np.ndarray, threshold: float | np.ndarray, lidar_polar: np.ndarray,
-                          radius_m: float = DEFAULT_RADIUS_M) -> tuple[np.ndarray, np.ndarray]:
+                          radius_m: float = DEFAULT_RADIUS_M, with_rows: bool = False) -> tuple[np.ndarray, ...]:
     """(raw confidence, correct) of one frame's points: BEV pixels above ``threshold``, confidence
     :func:`confidence_from_ensemble`, correct = a lidar pixel's node within ``radius_m`` (none
     correct in a frame without lidar points). ``threshold``: a float or a per-row ramp
-    (``geometry.point_threshold_rows``)."""
+    (``geometry.point_threshold_rows``). ``with_rows``: also each point's polar range row (third)."""
     bev = _check("bev", bev).astype(np.float32, copy=False)
     spread = _check("spread", spread).astype(np.float32, copy=False)
     lidar = _check("lidar_polar", lidar_polar)
@@ -138,25 +138,26 @@ def point_confidence_hits(bev: np.ndarray, spread: np.ndarray, threshold: float 
     flat = np.flatnonzero(point_mask(bev, threshold))
     conf = confidence_from_ensemble(bev.reshape(-1).take(flat), spread.reshape(-1).take(flat))
     lidar_flat = np.flatnonzero(lidar.reshape(-1) > 0)
+    rows = (flat // LIDAR_AZ_BINS,) if with_rows else ()
     if flat.size == 0 or lidar_flat.size == 0:
-        return conf, np.zeros(flat.size, dtype=bool)
+        return (conf, np.zeros(flat.size, dtype=bool), *rows)
     dist, _ = cKDTree(table.take(lidar_flat, axis=0)).query(table.take(flat, axis=0), k=1,
                                                            distance_upper_bound=radius_m + 1e-9)
-    return conf, dist <= radius_m
+    return (conf, dist <= radius_m, *rows)
 
 
 def point_reliability_counts(bev: np.ndarray, spread: np.ndarray, threshold: float | np.ndarray, lidar_polar: np.ndarray,
                              counts: ReliabilityCounts, radius_m: float = DEFAULT_RADIUS_M,
-                             confidence_map: tuple[np.ndarray, np.ndarray] | None = None) -> int:
+                             confidence_map: "ConfidenceMap | tuple[np.ndarray, np.ndarray] | None" = None) -> int:
     """Add one frame's points (BEV pixels above ``threshold``) to ``counts``; returns how many points.
 
     Confidence is the published intensity (the raw one, or mapped by ``confidence_map`` as
     :func:`radarsfd_core.postprocess.postprocess` maps it); correct = a lidar pixel's node within
     ``radius_m``. A frame without lidar points makes every point incorrect.
     """
-    conf, hit = point_confidence_hits(bev, spread, threshold, lidar_polar, radius_m)
+    conf, hit, rows = point_confidence_hits(bev, spread, threshold, lidar_polar, radius_m, with_rows=True)
     if confidence_map is not None:
-        conf = np.interp(conf, confidence_map[0], confidence_map[1])
+        conf = as_confidence_map(confidence_map).apply(conf, rows)
     counts.add(conf, hit)
     return int(conf.size)
 

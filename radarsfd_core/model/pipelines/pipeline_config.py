@@ -12,14 +12,17 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.radar.bev_input import check_radar_bev
-from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
+from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS, RANGE_MAX_M
+
+if TYPE_CHECKING:
+    from radarsfd_core.postprocess import ConfidenceMap
 
 __all__ = [
     "ALIGNMENTS",
@@ -75,8 +78,10 @@ class PipelineConfig:
     #: a K-sample mean is not near-binary like one sample, so its best cut differs
     point_thresholds: dict[str, float] = field(default_factory=dict)
     #: per sampling setting (``"STEPSxK"``), the validated map raw point confidence -> observed
-    #: frequency of a lidar return within ``radius_m``: ``{"x": [...], "y": [...], "radius_m": 0.1}``
-    #: (``radarsfd calibrate-confidence``); a setting without one publishes the raw confidence
+    #: frequency of a lidar return within ``radius_m``: ``{"x": [...], "y": [...], "radius_m": 0.1}``,
+    #: optionally one map per range band, ``"range_edges_m": [0, ..., 10.8]`` and ``"range_maps":
+    #: [{"x": [...], "y": [...]}, ...]`` (``radarsfd calibrate-confidence``); a setting without one
+    #: publishes the raw confidence
     confidence_maps: dict[str, dict[str, Any]] = field(default_factory=dict)
     #: ``diffusion`` or ``regressor`` (how the U-Net was trained; regressor forces 1 step, zero x_T)
     mode: Literal["diffusion", "regressor"] = "diffusion"
@@ -115,12 +120,18 @@ class PipelineConfig:
             _check_confidence_map(key, cmap)
         return self
 
-    def confidence_map_for(self, steps: int, samples: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """The knots ``(x, y)`` of ``steps`` x ``samples``' confidence map, or None without one."""
+    def confidence_map_for(self, steps: int, samples: int) -> "ConfidenceMap | None":
+        """``steps`` x ``samples``' confidence map (per range band where it has bands), or None without one."""
+        from radarsfd_core.postprocess import ConfidenceMap
+
         cmap = self.confidence_maps.get(setting_key(steps, samples))
         if cmap is None:
             return None
-        return np.asarray(cmap["x"], dtype=np.float64), np.asarray(cmap["y"], dtype=np.float64)
+        knots = lambda m: (np.asarray(m["x"], dtype=np.float64), np.asarray(m["y"], dtype=np.float64))  # noqa: E731
+        if "range_maps" not in cmap:
+            return ConfidenceMap(*knots(cmap))
+        return ConfidenceMap(*knots(cmap), np.asarray(cmap["range_edges_m"], dtype=np.float64),
+                             tuple(knots(m) for m in cmap["range_maps"]))
 
     def threshold_for(self, steps: int, samples: int) -> float:
         """The threshold chosen for ``steps`` x ``samples``: its own entry, else :attr:`point_threshold`."""
@@ -144,8 +155,30 @@ class PipelineConfig:
 
 
 def _check_confidence_map(key: str, cmap: Any) -> None:
-    """A confidence map: knots x strictly increasing and y non-decreasing, both in [0, 1], same length."""
-    where = f"confidence_maps[{key!r}]"
+    """A confidence map: knots x strictly increasing and y non-decreasing, both in [0, 1], same length;
+    range bands, where given, as edges from 0 m past the last range row and one such map per band."""
+    _check_knots(f"confidence_maps[{key!r}]", cmap)
+    has_edges, has_maps = "range_edges_m" in cmap, "range_maps" in cmap
+    if has_edges != has_maps:
+        raise ConfigError(f"confidence_maps[{key!r}]: range_edges_m and range_maps come together")
+    if not has_edges:
+        return
+    try:
+        edges = np.asarray(cmap["range_edges_m"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"confidence_maps[{key!r}].range_edges_m: expected a list of numbers") from None
+    if edges.ndim != 1 or len(edges) < 2 or edges[0] != 0.0 or edges[-1] < RANGE_MAX_M or np.any(np.diff(edges) <= 0):
+        raise ConfigError(f"confidence_maps[{key!r}].range_edges_m: expected increasing edges from 0 to >= "
+                          f"{RANGE_MAX_M} m, got {cmap['range_edges_m']!r}")
+    maps = cmap["range_maps"]
+    if not isinstance(maps, list) or len(maps) != len(edges) - 1:
+        raise ConfigError(f"confidence_maps[{key!r}].range_maps: expected {len(edges) - 1} maps, one per band")
+    for band, band_map in enumerate(maps):
+        _check_knots(f"confidence_maps[{key!r}].range_maps[{band}]", band_map)
+
+
+def _check_knots(where: str, cmap: Any) -> None:
+    """Knots ``{"x": [...], "y": [...]}``: x strictly increasing, y non-decreasing, in [0, 1], same length."""
     if not isinstance(cmap, dict) or "x" not in cmap or "y" not in cmap:
         raise ConfigError(f"{where}: expected {{'x': [...], 'y': [...]}}, got {cmap!r}")
     try:

@@ -45,7 +45,9 @@ def test_calibrate_writes_a_map_the_processor_applies(tmp_path, radarhd_root, ca
     printed = capsys.readouterr().out
     assert "held-out halves" in printed and "wrote confidence_maps['1x1']" in printed
     cfg = load_pipeline_config(model)
-    x, y = cfg.confidence_map_for(1, 1)
+    cmap = cfg.confidence_map_for(1, 1)
+    x, y = cmap.x, cmap.y
+    assert cmap.range_edges_m is None and "range_maps" not in cfg.confidence_maps["1x1"]  # the value map alone
     assert np.all(np.diff(x) > 0) and np.all(np.diff(y) >= 0) and cfg.confidence_map_for(1, 4) is None
     record = cfg.info["confidence_calibration"]["1x1"]
     assert set(record["val_trajs"]) <= {119, 126, 128, 133} and record["points"] > 0  # validation only
@@ -60,3 +62,57 @@ def test_calibrate_writes_a_map_the_processor_applies(tmp_path, radarhd_root, ca
     k2 = proc.update(samples=2) and proc.densify_bev(radar)
     mask = k2.bev.reshape(-1) > 0.0
     np.testing.assert_allclose(k2.intensity, confidence_from_ensemble(k2.bev.reshape(-1)[mask], k2.spread.reshape(-1)[mask]))
+
+
+@pytest.mark.parametrize("extra, message", [
+    ({"range_edges_m": [0.0, 5.0, 10.8]}, "come together"),
+    ({"range_edges_m": [0.0, 5.0, 10.8], "range_maps": [{"x": [0.1, 0.9], "y": [0.2, 0.3]}]}, "expected 2 maps"),
+    ({"range_edges_m": [0.5, 10.8], "range_maps": [{"x": [0.1, 0.9], "y": [0.2, 0.3]}]}, "increasing edges from 0"),
+    ({"range_edges_m": [0.0, 5.0], "range_maps": [{"x": [0.1, 0.9], "y": [0.2, 0.3]}]}, "increasing edges from 0"),
+    ({"range_edges_m": [0.0, 10.8], "range_maps": [{"x": [0.1, 0.9], "y": [0.4, 0.3]}]}, r"range_maps\[0\].*not decrease"),
+])
+def test_bad_range_bands_are_refused_naming_them(extra, message):
+    with pytest.raises(ConfigError, match=message):
+        PipelineConfig.from_dict({"confidence_maps": {"1x1": {"x": [0.1, 0.9], "y": [0.2, 0.3], **extra}}})
+
+
+def test_a_range_banded_map_maps_each_point_by_its_band():
+    from radarsfd_core.postprocess import ConfidenceMap
+
+    cfg = PipelineConfig.from_dict({"confidence_maps": {"1x1": {
+        "x": [0.0, 1.0], "y": [0.5, 0.5], "range_edges_m": [0.0, 2.0, 10.8],
+        "range_maps": [{"x": [0.0, 1.0], "y": [0.8, 0.9]}, {"x": [0.0, 1.0], "y": [0.1, 0.2]}]}}})
+    cmap = cfg.confidence_map_for(1, 1)
+    assert isinstance(cmap, ConfidenceMap) and list(cmap.range_edges_m) == [0.0, 2.0, 10.8]
+    rows = np.array([0, 47, 48, 255])  # rows 0 and 47 lie below 2 m (47 * 10.8 / 255 = 1.99 m), 48 and 255 above
+    np.testing.assert_allclose(cmap.apply(np.array([0.0, 1.0, 0.0, 0.5]), rows), [0.8, 0.9, 0.1, 0.15], atol=1e-6)
+    flat = ConfidenceMap(np.array([0.0, 1.0]), np.array([0.2, 0.6]))
+    np.testing.assert_allclose(flat.apply(np.array([0.5, 0.25]), np.array([0, 255])), [0.4, 0.3], atol=1e-6)
+
+
+def test_calibrate_with_range_bands_writes_maps_the_processor_applies_per_band(tmp_path, radarhd_root, capsys):
+    """--range-bands fits one map per band, records the held-out Brier scores of every map, and the
+    processor publishes each point through its band's map."""
+    model = tmp_path / "tiny"
+    make_tiny_pipeline(0, point_threshold=0.0, info={"name": "tiny"}).save_pretrained(model)
+    assert main(["calibrate-confidence", "--model", str(model), "--radarhd", str(radarhd_root), "--every", "400",
+                 "--range-bands", "2", "--write", "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "2 range bands of 5.40 m" in printed and "held-out Brier score" in printed
+    cfg = load_pipeline_config(model)
+    entry = cfg.confidence_maps["1x1"]
+    assert entry["range_edges_m"] == [0.0, 5.4, 10.8] and len(entry["range_maps"]) == 2
+    record = cfg.info["confidence_calibration"]["1x1"]
+    assert record["range_bands"] == 2 and set(record["brier_heldout"]) == {"raw", "value_map", "range_map"}
+    assert all(0.0 <= v <= 1.0 for v in record["brier_heldout"].values())
+    radar = load_png(list_pairs(radarhd_root, "train", trajs=[119], every=400)[0].radar_path)
+    result = FrameProcessor(model, backend="torch").densify_bev(radar)
+    flat = np.flatnonzero(result.bev.reshape(-1) > 0.0)
+    raw = confidence_from_ensemble(result.bev.reshape(-1)[flat], result.spread.reshape(-1)[flat])
+    near = (flat // 512) * 10.8 / 255 < 5.4
+    assert near.any() and (~near).any()
+    near_map, far_map = entry["range_maps"]
+    expected = np.where(near, np.interp(raw, near_map["x"], near_map["y"]), np.interp(raw, far_map["x"], far_map["y"]))
+    np.testing.assert_allclose(result.intensity, expected, atol=1e-6)
+    assert main(["calibrate-confidence", "--model", str(model), "--range-bands", "-1"]) == 2
+    assert "range_bands" in capsys.readouterr().err
