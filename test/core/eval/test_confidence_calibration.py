@@ -116,3 +116,23 @@ def test_calibrate_with_range_bands_writes_maps_the_processor_applies_per_band(t
     np.testing.assert_allclose(result.intensity, expected, atol=1e-6)
     assert main(["calibrate-confidence", "--model", str(model), "--range-bands", "-1"]) == 2
     assert "range_bands" in capsys.readouterr().err
+
+
+def test_each_band_is_fitted_on_its_own_points():
+    """Near points all right and far ones all wrong, at the same raw values: the near band's map reads
+    1 and the far one's 0, where one map of the value would read 0.5 for both; a band with too few
+    points takes the fallback."""
+    from radarsfd_core.eval.confidence_calibration import MIN_BAND_POINTS, fit_range_maps
+
+    rng = np.random.default_rng(0)
+    n = 4 * MIN_BAND_POINTS
+    conf = rng.random(2 * n)
+    rows = np.concatenate([np.full(n, 10), np.full(n, 200)])  # 0.42 m and 8.5 m
+    hit = np.concatenate([np.ones(n, bool), np.zeros(n, bool)])
+    edges = np.array([0.0, 5.4, 10.8])
+    fallback = ([0.0, 1.0], [0.5, 0.5])
+    (near_x, near_y), (far_x, far_y) = fit_range_maps(conf, hit, rows, edges, 10, fallback)
+    assert np.allclose(near_y, 1.0) and np.allclose(far_y, 0.0)
+    few = np.concatenate([np.ones(n, bool), np.zeros(MIN_BAND_POINTS - 1, bool)])
+    maps = fit_range_maps(conf[: few.size], few, rows[: few.size], edges, 10, fallback)
+    assert np.allclose(maps[0][1], 1.0) and maps[1] == fallback
