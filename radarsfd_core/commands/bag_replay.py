@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=None, help="ensemble size K (default: the model's)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threshold", type=float, default=None, help="point threshold 0..1 (default: the model's)")
+    p.add_argument("--threshold-far", type=float, default=None,
+                   help="the threshold at 10.8 m of a ramp from --threshold at 0 m (default: the model's ramp "
+                        "without --threshold, else constant)")
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     add_backend_arguments(p)
     p.add_argument("--torch-threads", type=int, default=None, help="intra-op threads (default: torch's)")
@@ -53,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     from radarsfd_core.frame_processing import FrameProcessor
 
     processor = FrameProcessor(args.model, steps=args.steps, samples=args.samples, seed=args.seed, device=args.device,
-                               backend=args.backend, dtype=args.dtype, torch_threads=args.torch_threads, point_threshold=args.threshold)
+                               backend=args.backend, dtype=args.dtype, torch_threads=args.torch_threads, point_threshold=args.threshold,
+                               point_threshold_far=args.threshold_far)
     result = replay_bag(
         args.bag, args.out, processor, radar_topic=args.radar_topic, lidar_topic=args.lidar_topic,
         tolerance_s=args.tolerance, radar_config=args.radar_config, stamp_source=args.stamp_source, start=args.start, stop=args.stop,

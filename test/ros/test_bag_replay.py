@@ -123,3 +123,23 @@ def test_bag_replay_frame_range_and_errors(sim_bag, tiny_model_dir, tmp_path, ca
         from radarsfd_core.eval.replay import replay_bag
 
         replay_bag(sim_bag, out, FrameProcessor(tiny_model_dir), write_bag=sim_bag, progress=False)
+
+
+def test_bag_replay_threshold_far_replays_a_ramp(sim_bag, tiny_model_dir, tmp_path, capsys):
+    """--threshold-far makes the replay's threshold the ramp FrameProcessor publishes with it."""
+    out = tmp_path / "replay_ramp"
+    far = THRESHOLD + 0.0005
+    assert bag_replay.main([str(sim_bag), "--out", str(out), "--model", str(tiny_model_dir), "--threshold",
+                            str(THRESHOLD), "--threshold-far", str(far), "--stop", "1", "--grid-frames", "0",
+                            "--torch-threads", "1", "--no-progress"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert (metrics["settings"]["point_threshold"], metrics["settings"]["point_threshold_far"]) == (THRESHOLD, far)
+    with open(out / "per_frame.csv") as fh:
+        ours = [r for r in csv.DictReader(fh) if r["method"] == "radarsfd"]
+    cube = next(iter(iter_radar_lidar_pairs(sim_bag))).cube
+    ramp = FrameProcessor(tiny_model_dir, point_threshold=THRESHOLD, point_threshold_far=far).process_adc(cube)
+    constant = FrameProcessor(tiny_model_dir, point_threshold=THRESHOLD).process_adc(cube)
+    from radarsfd_core.eval.metrics import polar_to_eval_points
+
+    n_ramp, n_constant = (len(polar_to_eval_points(r.polar_uint8)) for r in (ramp, constant))
+    assert len(ours) == 1 and n_ramp < n_constant and int(ours[0]["n_pred"]) == n_ramp
