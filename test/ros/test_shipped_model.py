@@ -2,8 +2,8 @@
 the model card's figures and beat RadarHD and the radar input on the same frames.
 
 The 20 sample frames with a RadarHD prediction go in on ``radar/heatmap`` (mono8, as RadarHD's ``R_*.png``);
-the node's ``radarsfd/bev`` (32FC1) is thresholded at the model's ``point_threshold`` (the rule restated here,
-independently of the product code) and scored with the RadarHD protocol; ``radarsfd/points`` must carry exactly
+the node's ``radarsfd/bev`` (32FC1) is thresholded at the model's ``point_threshold``, or its ramp up to
+``point_threshold_far`` (the rule restated here, independently of the product code) and scored with the RadarHD protocol; ``radarsfd/points`` must carry exactly
 those pixels. Recorded figures: the default model's ``demo_sample_metrics.json`` (``defaults.DEFAULT_MODEL_NAME``).
 """
 
@@ -45,7 +45,11 @@ def _mono8(radar: np.ndarray, header: Header) -> Image:
 def test_shipped_model_through_the_node_on_real_frames(rclpy_context, tmp_path):
     model_dir = default_model_dir()
     recorded = json.loads((model_dir / "demo_sample_metrics.json").read_text())["methods"]
-    threshold = json.loads((model_dir / "pipeline_config.json").read_text())["point_threshold"]
+    config = json.loads((model_dir / "pipeline_config.json").read_text())
+    # the rule restated: linear in the row from point_threshold at 0 m to point_threshold_far at 10.8 m
+    far = config.get("point_threshold_far")
+    near = config["point_threshold"]
+    threshold = near if far is None else (near + (far - near) * np.linspace(0.0, 1.0, 256)[:, None]).astype(np.float32)
     pairs = [p for p in sample_pairs() if p.index % 5 == 0]
     node = NodeProcess(node_argv(*params(torch_threads=1, publish_bev=True, **{
         "qos_overrides./radar/heatmap.subscription.reliability": "reliable"})), tmp_path / "node.log")
