@@ -24,7 +24,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from radarsfd_core.errors import ConfigError
-from radarsfd_core.postprocess import ConfidenceMap
 from radarsfd_core.radar.geometry import N_RANGE, RANGE_MAX_M, point_threshold_rows
 from radarsfd_core.eval.reliability import DEFAULT_BINS, DEFAULT_RADIUS_M, ReliabilityCounts, fit_confidence_map, point_confidence_hits
 
@@ -62,12 +61,6 @@ def _counts(conf: np.ndarray, hit: np.ndarray, bins: int, cmap: tuple[list[float
     return counts
 
 
-def _ece(values: np.ndarray, hit: np.ndarray, bins: int) -> float:
-    counts = ReliabilityCounts(bins)
-    counts.add(values, hit)
-    return counts.ece()
-
-
 def _brier(values: np.ndarray, hit: np.ndarray) -> float:
     """Mean squared gap between the published value and whether the point was right (lower is better)."""
     return float(np.mean((np.asarray(values, dtype=np.float64) - hit) ** 2))
@@ -92,10 +85,13 @@ def fit_range_maps(conf: np.ndarray, hit: np.ndarray, rows: np.ndarray, edges_m:
     return maps
 
 
-def _range_map(value_map: tuple[list[float], list[float]], edges_m: np.ndarray,
-               range_maps: list[tuple[list[float], list[float]]]) -> ConfidenceMap:
-    knots = lambda m: (np.asarray(m[0], dtype=np.float64), np.asarray(m[1], dtype=np.float64))  # noqa: E731
-    return ConfidenceMap(*knots(value_map), np.asarray(edges_m, dtype=np.float64), tuple(knots(m) for m in range_maps))
+def _map_entry(value_map: tuple[list[float], list[float]], radius_m: float, edges_m: np.ndarray | None = None,
+               range_maps: list[tuple[list[float], list[float]]] | None = None) -> dict[str, Any]:
+    """The ``PipelineConfig.confidence_maps`` entry of a value map and, with ``edges_m``, its band maps."""
+    entry: dict[str, Any] = {"x": value_map[0], "y": value_map[1], "radius_m": radius_m}
+    if edges_m is not None:
+        entry.update(range_edges_m=[float(e) for e in edges_m], range_maps=[{"x": bx, "y": by} for bx, by in range_maps])
+    return entry
 
 
 def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None = None, every: int = 10,
@@ -109,7 +105,8 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
     """
     from radarsfd_core.eval.threshold_calibration import validation_outputs
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.model.pipelines.pipeline_config import load_pipeline_config, setting_key, write_pipeline_config
+    from radarsfd_core.model.pipelines.pipeline_config import (confidence_map_from_entry, load_pipeline_config, setting_key,
+                                                               write_pipeline_config)
 
     if not 0.0 < radius_m < 1.0:
         raise ConfigError(f"radius_m: expected in (0, 1) metres, got {radius_m}")
@@ -144,13 +141,14 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
     for fit, (conf, hit, rows) in ((gathered[0], gathered[1]), (gathered[1], gathered[0])):
         value_map = fit_confidence_map(_counts(fit[0], fit[1], bins))
         valued = np.interp(conf, value_map[0], value_map[1])
-        totals["ece_raw"] += _ece(conf, hit, bins) * conf.size
-        totals["ece_value"] += _ece(valued, hit, bins) * conf.size
+        totals["ece_raw"] += _counts(conf, hit, bins).ece() * conf.size
+        totals["ece_value"] += _counts(valued, hit, bins).ece() * conf.size
         totals["brier_raw"] += _brier(conf, hit) * conf.size
         totals["brier_value"] += _brier(valued, hit) * conf.size
         if edges is not None:
-            ranged = _range_map(value_map, edges, fit_range_maps(*fit, edges, bins, value_map)).apply(conf, rows)
-            totals["ece_range"] += _ece(ranged, hit, bins) * conf.size
+            entry = _map_entry(value_map, radius_m, edges, fit_range_maps(*fit, edges, bins, value_map))
+            ranged = confidence_map_from_entry(entry).apply(conf, rows)  # as the processor will apply it
+            totals["ece_range"] += _counts(ranged, hit, bins).ece() * conf.size
             totals["brier_range"] += _brier(ranged, hit) * conf.size
         n_total += conf.size
     heldout = {k: v / n_total for k, v in totals.items()}
@@ -175,10 +173,7 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
         config = load_pipeline_config(processor.model_dir)
         info: dict[str, Any] = {**config.info, "confidence_calibration": {**config.info.get("confidence_calibration", {}),
                                                                           key: result}}
-        entry: dict[str, Any] = {"x": x, "y": y, "radius_m": radius_m}
-        if edges is not None:
-            entry.update(range_edges_m=[float(e) for e in edges],
-                         range_maps=[{"x": bx, "y": by} for bx, by in range_maps])
+        entry = _map_entry((x, y), radius_m, edges, range_maps)
         updated = replace(config, confidence_maps={**config.confidence_maps, key: entry}, info=info)
         written = write_pipeline_config(processor.model_dir, updated)
     return ConfidenceCalibration(key, s.point_threshold, x, y, result["ece_raw"], result["ece_raw_heldout"],

@@ -33,6 +33,7 @@ __all__ = [
     "PipelineConfig",
     "RadarSFDOutput",
     "check_radar_input",
+    "confidence_map_from_entry",
     "initial_latents",
     "load_pipeline_config",
     "parse_setting_key",
@@ -105,13 +106,13 @@ class PipelineConfig:
         if not 0.0 <= float(self.point_threshold) < 1.0:
             raise ConfigError(f"point_threshold: expected in [0, 1), got {self.point_threshold}")
         far = self.point_threshold_far
-        if far is not None and (isinstance(far, bool) or not isinstance(far, (int, float)) or not 0.0 <= float(far) < 1.0):
+        if far is not None and not _is_threshold(far):
             raise ConfigError(f"point_threshold_far: expected None or a number in [0, 1), got {far!r}")
         if not isinstance(self.point_thresholds, dict):
             raise ConfigError(f"point_thresholds: expected a mapping 'STEPSxK' -> threshold, got {self.point_thresholds!r}")
         for key, value in self.point_thresholds.items():
             parse_setting_key(key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) < 1.0:
+            if not _is_threshold(value):
                 raise ConfigError(f"point_thresholds[{key!r}]: expected a number in [0, 1), got {value!r}")
         if not isinstance(self.confidence_maps, dict):
             raise ConfigError(f"confidence_maps: expected a mapping 'STEPSxK' -> map, got {self.confidence_maps!r}")
@@ -122,16 +123,8 @@ class PipelineConfig:
 
     def confidence_map_for(self, steps: int, samples: int) -> "ConfidenceMap | None":
         """``steps`` x ``samples``' confidence map (per range band where it has bands), or None without one."""
-        from radarsfd_core.postprocess import ConfidenceMap
-
         cmap = self.confidence_maps.get(setting_key(steps, samples))
-        if cmap is None:
-            return None
-        knots = lambda m: (np.asarray(m["x"], dtype=np.float64), np.asarray(m["y"], dtype=np.float64))  # noqa: E731
-        if "range_maps" not in cmap:
-            return ConfidenceMap(*knots(cmap))
-        return ConfidenceMap(*knots(cmap), np.asarray(cmap["range_edges_m"], dtype=np.float64),
-                             tuple(knots(m) for m in cmap["range_maps"]))
+        return None if cmap is None else confidence_map_from_entry(cmap)
 
     def threshold_for(self, steps: int, samples: int) -> float:
         """The threshold chosen for ``steps`` x ``samples``: its own entry, else :attr:`point_threshold`."""
@@ -152,6 +145,25 @@ class PipelineConfig:
         if unknown:
             raise ConfigError(f"pipeline config: unknown keys {sorted(unknown)}")
         return cls(**d).validate()
+
+
+def _is_threshold(value: Any) -> bool:
+    """A stored threshold: a number (not a bool) in [0, 1)."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and 0.0 <= float(value) < 1.0
+
+
+def confidence_map_from_entry(entry: dict[str, Any]) -> "ConfidenceMap":
+    """The :class:`~radarsfd_core.postprocess.ConfidenceMap` of one ``confidence_maps`` entry (its
+    value map, and its range bands where it has them)."""
+    from radarsfd_core.postprocess import ConfidenceMap
+
+    def knots(m: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(m["x"], dtype=np.float64), np.asarray(m["y"], dtype=np.float64)
+
+    if "range_maps" not in entry:
+        return ConfidenceMap(*knots(entry))
+    return ConfidenceMap(*knots(entry), np.asarray(entry["range_edges_m"], dtype=np.float64),
+                         tuple(knots(m) for m in entry["range_maps"]))
 
 
 def _check_confidence_map(key: str, cmap: Any) -> None:
