@@ -34,7 +34,7 @@ and the cells take the maxima of the probabilities.
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import NamedTuple, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -243,12 +243,7 @@ def _threshold_ramp(bev: np.ndarray, rows: np.ndarray, lookup: OccupancyLookup
         flat = positive[point_mask(values, pixel_thr)]
         prob = np.zeros(flat_bev.size, dtype=np.float32)
         prob[positive] = occupancy_probability(values, pixel_thr)
-        cell_prob = occupancy_cell_max_positive(prob, positive, lookup)
-        touched = np.flatnonzero(cell_prob > 0)
-        if touched.size * _SPARSE_ONE_IN < cell_prob.size:
-            grid = occupancy_grid_from_cells(cell_prob.take(touched), lookup, touched)
-        else:
-            grid = occupancy_grid_from_cells(cell_prob, lookup)
+        grid = _grid_from_cells(occupancy_cell_max_positive(prob, positive, lookup), lookup)
     else:
         mask = point_mask(bev, rows)
         flat = np.flatnonzero(mask)
@@ -268,8 +263,18 @@ def _positive_pixels(flat_bev: np.ndarray) -> np.ndarray | None:
 def _occupancy(cell_max: np.ndarray, threshold: float, lookup: OccupancyLookup) -> OccupancyGridArray:
     """The grid from the visible cells' maxima; with a threshold >= 0 a cell whose maximum is <= 0
     reads 0, so where few cells are above 0 only those are mapped and scattered."""
-    if threshold >= 0:
-        touched = np.flatnonzero(cell_max > 0)
-        if touched.size * _SPARSE_ONE_IN < cell_max.size:
-            return occupancy_grid_from_cells(occupancy_probability(cell_max.take(touched), threshold), lookup, touched)
-    return occupancy_grid_from_cells(occupancy_probability(cell_max, threshold), lookup)
+    return _grid_from_cells(cell_max, lookup, lambda values: occupancy_probability(values, threshold),
+                            sparse=threshold >= 0)
+
+
+def _grid_from_cells(cell_values: np.ndarray, lookup: OccupancyLookup,
+                     to_probability: Callable[[np.ndarray], np.ndarray] = lambda values: values,
+                     sparse: bool = True) -> OccupancyGridArray:
+    """The grid from one value per visible cell, mapped by ``to_probability`` (a map that sends
+    values <= 0 to 0); with ``sparse``, where few cells are above 0 only those are mapped and
+    scattered, the others reading 0 (free)."""
+    if sparse:
+        touched = np.flatnonzero(cell_values > 0)
+        if touched.size * _SPARSE_ONE_IN < cell_values.size:
+            return occupancy_grid_from_cells(to_probability(cell_values.take(touched)), lookup, touched)
+    return occupancy_grid_from_cells(to_probability(cell_values), lookup)
