@@ -167,18 +167,15 @@ def cell_reliability_counts(bev: np.ndarray, threshold: float | np.ndarray, lida
                             field_of_view_deg: float = 2 * AZIMUTH_LIMIT_DEG) -> int:
     """Add one frame's visible occupancy cells to ``counts``; returns how many cells.
 
-    Probability = the published one (:func:`occupancy_probability` of the cell's largest BEV
-    value, or with a per-row ramp the largest of its pixels' probabilities, as
-    :func:`radarsfd_core.postprocess.postprocess` makes them); occupied = the cell holds a lidar
-    pixel (the grid's own cell lookup).
+    Probability = the published one: the largest of the cell's pixels' :func:`occupancy_probability`
+    (each pixel with its row's threshold under a ramp; for one threshold the map is non-decreasing,
+    so this is the map of the cell's largest BEV value, as :func:`radarsfd_core.postprocess.postprocess`
+    computes it); occupied = the cell holds a lidar pixel (the grid's own cell lookup).
     """
     bev = _check("bev", bev).astype(np.float32, copy=False)
     lidar = _check("lidar_polar", lidar_polar)
     lookup = occupancy_lookup(N_RANGE, LIDAR_AZ_BINS, resolution_m, extent_m, field_of_view_deg)
-    if np.ndim(threshold) > 0:
-        prob = occupancy_cell_max(occupancy_probability(bev, threshold), lookup)
-    else:
-        prob = occupancy_probability(occupancy_cell_max(bev, lookup), threshold)
+    prob = occupancy_cell_max(occupancy_probability(bev, threshold), lookup)
     occupied = occupancy_cell_max((lidar > 0).astype(np.float32), lookup) > 0
     counts.add(prob, occupied)
     return int(prob.size)
