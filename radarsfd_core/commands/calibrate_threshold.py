@@ -38,18 +38,18 @@ def run(args: argparse.Namespace) -> int:
     """Sweep, print the table, optionally write."""
     from radarsfd_core.eval.threshold_calibration import calibrate_point_threshold, format_calibration
 
-    try:
-        thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
-    except ValueError:
-        raise ConfigError(f"--thresholds: expected comma-separated numbers, got {args.thresholds!r}") from None
-    far_thresholds = None
-    if args.far_thresholds is not None:
-        try:
-            far_thresholds = [float(t) for t in args.far_thresholds.split(",") if t.strip()]
-        except ValueError:
-            raise ConfigError(f"--far-thresholds: expected comma-separated numbers, got {args.far_thresholds!r}") from None
+    thresholds = _numbers("--thresholds", args.thresholds)
+    far_thresholds = None if args.far_thresholds is None else _numbers("--far-thresholds", args.far_thresholds)
     result = calibrate_point_threshold(args.model, args.radarhd, thresholds, every=args.every, write=args.write,
                                        progress=not args.no_progress, steps=args.steps, samples=args.samples,
                                        seed=args.seed, criterion=args.criterion, far_thresholds=far_thresholds)
     print(format_calibration(result))
     return 0
+
+
+def _numbers(option: str, text: str) -> list[float]:
+    """A comma-separated option value as numbers (ConfigError naming the option otherwise)."""
+    try:
+        return [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise ConfigError(f"{option}: expected comma-separated numbers, got {text!r}") from None
