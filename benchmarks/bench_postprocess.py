@@ -136,8 +136,10 @@ def main() -> int:
         start = time.perf_counter()
         this(bevs[0], spreads[0], threshold, *grid)
         first = {"this": (time.perf_counter() - start) * 1e3}
-        if "constant" in variants:
-            first["constant"] = 0.0  # the tables are built by then
+        if "constant" in variants:  # its first call, on tables the ramp's first call built
+            start = time.perf_counter()
+            constant(bevs[0], spreads[0], threshold, *grid)
+            first["constant"] = (time.perf_counter() - start) * 1e3
         if before is not None:
             variants["before"] = before[0].postprocess
             before[1]._occupancy_lookup.cache_clear()
