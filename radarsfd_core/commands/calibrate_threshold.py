@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--thresholds", default=",".join(map(str, DEFAULT_THRESHOLDS)), help="comma-separated candidates in [0, 1)")
     parser.add_argument("--far-thresholds", default=None,
                         help="comma-separated thresholds at 10.8 m: also try each ramp from a --thresholds value at "
-                             "0 m up to one of these (the model's default setting only)")
+                             "0 m up to one of these (for the setting calibrated)")
     parser.add_argument("--every", type=int, default=10, help="every N-th validation frame")
     parser.add_argument("--steps", type=int, default=None, help="sampling steps to calibrate (default: the model's)")
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K to calibrate (default: the model's)")

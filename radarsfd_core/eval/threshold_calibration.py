@@ -15,8 +15,10 @@ threshold goes to ``point_thresholds["STEPSxK"]`` (sweep under ``info.threshold_
 ``far_thresholds`` adds ramps to the candidates: a threshold that is NEAR at 0 m and rises
 linearly to FAR at 10.8 m (``geometry.point_threshold_rows``), for every NEAR of ``thresholds``
 and every FAR above it. A ramp that wins is written as ``point_threshold`` = NEAR and
-``point_threshold_far`` = FAR (a constant that wins writes ``point_threshold_far`` None). Ramps
-belong to the model's default setting only: the other settings keep one value each.
+``point_threshold_far`` = FAR (a constant that wins writes ``point_threshold_far`` None); for
+another setting, ``point_thresholds["STEPSxK"]`` = NEAR and ``point_thresholds_far["STEPSxK"]`` =
+FAR (a constant removes that entry). Each setting's ramp is its own: a K-sample mean is not the
+near-binary single sample, and its best cut at each range differs.
 """
 
 from __future__ import annotations
@@ -33,8 +35,8 @@ if TYPE_CHECKING:
     from radarsfd_core.frame_processing import FrameProcessor
 
 __all__ = ["CRITERIA", "DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold",
-           "check_criterion", "check_far_thresholds", "check_thresholds", "choose_threshold", "format_calibration",
-           "ramp_candidates", "ramp_key", "score_ramps", "validation_outputs"]
+           "check_criterion", "check_far_thresholds", "check_thresholds", "choose_threshold", "chosen_per_trajectory",
+           "format_calibration", "ramp_candidates", "ramp_key", "score_ramps", "validation_outputs"]
 
 DEFAULT_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3)
 #: how the sweep picks its threshold: the figure to minimise over the candidates
@@ -54,6 +56,9 @@ class ThresholdCalibration(NamedTuple):
     criterion: str = "cd"
     threshold_far: float | None = None  # the chosen ramp's far end; None = the constant ``threshold``
     per_ramp: dict[tuple[float, float], dict[str, float]] | None = None  # (near, far) -> summary
+    #: the chosen threshold's summary on each validation trajectory alone, with its frame count: a
+    #: choice that wins on the mean but loses on a trajectory shows it here
+    per_trajectory: dict[int, dict[str, float]] | None = None
 
 
 class ValidationOutputs(NamedTuple):
@@ -163,12 +168,12 @@ def calibrate_point_threshold(
 ) -> ThresholdCalibration:
     """Sweep ``thresholds`` on the validation frames of ``radarhd_root`` (module docstring).
 
-    ``far_thresholds``: also sweep the ramps from each threshold up to each of these (the model's
-    default setting only; ConfigError for another).
+    ``far_thresholds``: also sweep the ramps from each threshold up to each of these.
 
     ``steps`` / ``samples``: the sampling setting to calibrate (default: the model's). ``write``
-    stores the model's default setting's threshold as ``point_threshold``, another setting's as its
-    ``point_thresholds["STEPSxK"]`` entry (the default's threshold untouched).
+    stores the model's default setting's threshold as ``point_threshold`` (ramp: and
+    ``point_threshold_far``), another setting's as its ``point_thresholds["STEPSxK"]`` entry (ramp: and
+    its ``point_thresholds_far`` entry), the default's threshold untouched.
     """
     from radarsfd_core.frame_processing import FrameProcessor
     from radarsfd_core.model.pipelines.pipeline_config import load_pipeline_config, setting_key, write_pipeline_config
@@ -185,9 +190,6 @@ def calibrate_point_threshold(
     is_default = (processor.settings.steps, processor.settings.samples) == (config.num_inference_steps,
                                                                             config.ensemble_size)
     ramps = ramp_candidates(candidates, fars)
-    if fars and not is_default:
-        raise ConfigError(f"far_thresholds: a ramp belongs to the model's default setting "
-                          f"({config.num_inference_steps} x {config.ensemble_size}); other settings keep one threshold")
     if fars and not ramps:
         raise ConfigError(f"far_thresholds: none of {fars} is above a threshold of {candidates}: no ramp rises")
     outputs = validation_outputs(processor, radarhd_root, every, progress)
@@ -200,12 +202,14 @@ def calibrate_point_threshold(
         ramp = min(per_ramp, key=lambda r: CRITERIA[criterion](per_ramp[r]))
         if CRITERIA[criterion](per_ramp[ramp]) < CRITERIA[criterion](sweep["per_threshold"][best]):
             best, best_far = ramp
+    per_trajectory = chosen_per_trajectory(outputs, best, best_far)
     written = written_field = None
     if write:
         config = load_pipeline_config(processor.model_dir)
         key = setting_key(processor.settings.steps, processor.settings.samples)
         record = {"frames": frames, "val_trajs": list(val_trajs), "every": every, "criterion": criterion,
-                  "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()}}
+                  "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()},
+                  "chosen_per_trajectory": {str(k): v for k, v in per_trajectory.items()}}
         if per_ramp:
             record["per_ramp"] = {ramp_key(*r): v for r, v in per_ramp.items()}
         if is_default:
@@ -215,12 +219,28 @@ def calibrate_point_threshold(
             written_field = "point_threshold" if best_far is None else "point_threshold, point_threshold_far"
         else:  # another setting: its own entry, the default's threshold untouched
             sweeps = {**config.info.get("threshold_sweeps", {}), key: record}
-            written_field = f"point_thresholds[{key!r}]"
+            fars_table = {k: v for k, v in config.point_thresholds_far.items() if k != key}
+            if best_far is not None:
+                fars_table[key] = best_far
+            written_field = f"point_thresholds[{key!r}]" + ("" if best_far is None else f", point_thresholds_far[{key!r}]")
             updated = replace(config, point_thresholds={**config.point_thresholds, key: best},
-                              info={**config.info, "threshold_sweeps": sweeps})
+                              point_thresholds_far=fars_table, info={**config.info, "threshold_sweeps": sweeps})
         written = write_pipeline_config(processor.model_dir, updated)
     return ThresholdCalibration(best, sweep["per_threshold"], frames, list(val_trajs), every, written,
-                                written_field, criterion, best_far, per_ramp or None)
+                                written_field, criterion, best_far, per_ramp or None, per_trajectory)
+
+
+def chosen_per_trajectory(outputs: ValidationOutputs, threshold: float,
+                          threshold_far: float | None) -> dict[int, dict[str, float]]:
+    """The RadarHD summary (and frame count) of one threshold or ramp on each trajectory's frames."""
+    ramp = (threshold, threshold if threshold_far is None else threshold_far)
+    result = {}
+    for traj in sorted(set(outputs.frame_trajs)):
+        idx = [i for i, t in enumerate(outputs.frame_trajs) if t == traj]
+        summary = score_ramps([outputs.bevs[i] for i in idx], [outputs.lidars[i] for i in idx], [ramp],
+                              progress=False)[ramp]
+        result[traj] = {**summary, "frames": len(idx)}
+    return result
 
 
 def format_calibration(result: ThresholdCalibration) -> str:
@@ -240,6 +260,11 @@ def format_calibration(result: ThresholdCalibration) -> str:
             mark = " <- best" if (near, far) == (result.threshold, result.threshold_far) else ""
             lines.append(f"  ramp {near:<6} -> {far:<6} CD {m['cd_mean']:.4f} / {m['cd_median']:.4f}  "
                          f"MHD {m['mhd_mean']:.4f} / {m['mhd_median']:.4f}{mark}")
+    if result.per_trajectory:
+        lines.append("the chosen threshold on each trajectory:")
+        for traj, m in result.per_trajectory.items():
+            lines.append(f"  trajectory {traj} ({m['frames']} frames) CD {m['cd_mean']:.4f} / {m['cd_median']:.4f}  "
+                         f"MHD {m['mhd_mean']:.4f} / {m['mhd_median']:.4f}")
     if result.written_to is not None:
         chosen = (f"{result.threshold}" if result.threshold_far is None
                   else f"{result.threshold} -> {result.threshold_far}")

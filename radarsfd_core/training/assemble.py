@@ -71,7 +71,8 @@ def assemble_with_component(teacher_dir: str | Path, name: str, module: nn.Modul
                         "re-run radarsfd calibrate-threshold / calibrate-confidence on %s", teacher_dir, dropped, out_dir)
         new_info = dict(config.info, **{name: dict(dict(source=_reference(source_dir), teacher=_reference(teacher_dir)),
                                                    **(info or {}))})
-        config = replace(config, **(settings or {}), info=new_info, point_thresholds={}, confidence_maps={},
+        config = replace(config, **(settings or {}), info=new_info, point_thresholds={}, point_thresholds_far={},
+                         confidence_maps={},
                          point_threshold=config.point_threshold if point_threshold is None else float(point_threshold))
         write_pipeline_config(out_dir, config)
         RadarSFDPipeline.from_pretrained(out_dir)  # the assembled directory loads (its parts fit the vae)

@@ -4,7 +4,8 @@ The K-sample ensemble of a diffusion model scores better than its deterministic 
 ensemble's members cover walls one pass misses) but costs K times the model. Distillation trains a
 student whose one pass reproduces the ensemble's *published* point set: for every training pair the
 teacher densifies the radar frame with the chosen setting through :class:`FrameProcessor` (the node's
-path), thresholds it with that setting's validated threshold (``PipelineConfig.threshold_for``), and
+path), thresholds it with that setting's validated threshold (``PipelineConfig.threshold_for``, and its
+ramp's far end, ``threshold_far_for``, recorded as ``threshold_far``), and
 the resulting uint8 mask (255 = point) is written as ``OUT/<pair name>.png``.
 
 ``target="mean_bev"`` writes the teacher's soft output instead: the K-sample mean of the decoded
@@ -73,6 +74,8 @@ def write_teacher_targets(teacher_dir: str | Path, train_source: Any, out_dir: s
                     source_key=train_source.key, pairs=len(train_source))
     if target != "mask":  # a mask folder's manifest (and so its latent-cache digest) is as it always was
         manifest["target"] = target
+    elif processor.settings.point_threshold_far is not None:  # a ramp's masks are other masks
+        manifest["threshold_far"] = processor.settings.point_threshold_far
     existing = out / TEACHER_MANIFEST
     if existing.is_file():
         old, wanted = read_manifest(existing), {"target": target, **manifest}

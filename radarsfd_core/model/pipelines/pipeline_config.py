@@ -73,11 +73,14 @@ class PipelineConfig:
     point_threshold: float = 0.5
     #: the threshold at 10.8 m of a ramp from ``point_threshold`` at 0 m (linear in range,
     #: ``geometry.point_threshold_rows``); None = constant. It belongs to ``point_threshold``: a
-    #: setting with its own ``point_thresholds`` entry keeps a constant threshold
+    #: setting with its own ``point_thresholds`` entry has its own far end (``point_thresholds_far``)
     point_threshold_far: float | None = None
     #: thresholds chosen on validation for other sampling settings, keyed ``"STEPSxK"`` (``"1x4"``):
     #: a K-sample mean is not near-binary like one sample, so its best cut differs
     point_thresholds: dict[str, float] = field(default_factory=dict)
+    #: the far ends of those settings' ramps, keyed like ``point_thresholds`` (each key must have a
+    #: ``point_thresholds`` entry, its threshold at 0 m); a setting without one keeps a constant
+    point_thresholds_far: dict[str, float] = field(default_factory=dict)
     #: per sampling setting (``"STEPSxK"``), the validated map raw point confidence -> observed
     #: frequency of a lidar return within ``radius_m``: ``{"x": [...], "y": [...], "radius_m": 0.1}``,
     #: optionally one map per range band, ``"range_edges_m": [0, ..., 10.8]`` and ``"range_maps":
@@ -114,6 +117,16 @@ class PipelineConfig:
             parse_setting_key(key)
             if not _is_threshold(value):
                 raise ConfigError(f"point_thresholds[{key!r}]: expected a number in [0, 1), got {value!r}")
+        if not isinstance(self.point_thresholds_far, dict):
+            raise ConfigError(f"point_thresholds_far: expected a mapping 'STEPSxK' -> far threshold, "
+                              f"got {self.point_thresholds_far!r}")
+        for key, value in self.point_thresholds_far.items():
+            parse_setting_key(key)
+            if key not in self.point_thresholds:
+                raise ConfigError(f"point_thresholds_far[{key!r}]: the setting has no point_thresholds entry "
+                                  f"(its threshold at 0 m)")
+            if not _is_threshold(value):
+                raise ConfigError(f"point_thresholds_far[{key!r}]: expected a number in [0, 1), got {value!r}")
         if not isinstance(self.confidence_maps, dict):
             raise ConfigError(f"confidence_maps: expected a mapping 'STEPSxK' -> map, got {self.confidence_maps!r}")
         for key, cmap in self.confidence_maps.items():
@@ -131,11 +144,11 @@ class PipelineConfig:
         return float(self.point_thresholds.get(setting_key(steps, samples), self.point_threshold))
 
     def threshold_far_for(self, steps: int, samples: int) -> float | None:
-        """The far end of ``steps`` x ``samples``' threshold ramp: :attr:`point_threshold_far` where
-        the setting uses :attr:`point_threshold`, None (constant) where it has its own entry."""
-        if setting_key(steps, samples) in self.point_thresholds or self.point_threshold_far is None:
-            return None
-        return float(self.point_threshold_far)
+        """The far end of ``steps`` x ``samples``' threshold ramp (None: constant): its own
+        :attr:`point_thresholds_far` entry where it has its own threshold, else :attr:`point_threshold_far`."""
+        key = setting_key(steps, samples)
+        far = self.point_thresholds_far.get(key) if key in self.point_thresholds else self.point_threshold_far
+        return None if far is None else float(far)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PipelineConfig":

@@ -134,14 +134,72 @@ def test_far_thresholds_add_ramps_and_write_the_best(radarhd_root, model_dir, ca
     assert sweep["per_ramp"]["0.05:0.6"] != sweep["per_threshold"]["0.05"]  # a ramp is scored as itself
 
 
+def test_another_setting_gets_its_own_ramp_and_the_processor_follows_it(radarhd_root, model_dir, capsys):
+    """A ramp found for K = 4 is written as point_thresholds["1x4"] (0 m) and point_thresholds_far["1x4"]
+    (10.8 m); the default's threshold stays; FrameProcessor at K = 4 publishes that ramp; a later sweep
+    that a constant wins removes the far entry rather than leave a stale ramp behind."""
+    from dataclasses import replace
+
+    from radarsfd_core.eval.threshold_calibration import CRITERIA
+    from radarsfd_core.frame_processing import FrameProcessor
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import write_pipeline_config
+
+    args = ["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "400",
+            "--samples", "4", "--criterion", "cd+mhd", "--write", "--no-progress"]
+    # a constant far below the tiny model's BEV values cannot compete with ramps that reach them
+    assert main(args + ["--thresholds", "0.0005,0.3", "--far-thresholds", "0.5,0.6"]) == 0
+    out = capsys.readouterr().out
+    after = load_pipeline_config(model_dir)
+    sweep = after.info["threshold_sweeps"]["1x4"]
+    score = {**{(float(k), None): CRITERIA["cd+mhd"](v) for k, v in sweep["per_threshold"].items()},
+             **{tuple(map(float, k.split(":"))): CRITERIA["cd+mhd"](v) for k, v in sweep["per_ramp"].items()}}
+    best = min(score, key=score.get)
+    assert best[1] is not None, "the fixture's sweep must be won by a ramp for this test to mean anything"
+    assert (after.point_thresholds["1x4"], after.point_thresholds_far["1x4"]) == best
+    assert "point_thresholds_far['1x4']" in out
+    assert (after.point_threshold, after.point_threshold_far) == (0.5, None)  # the default's is untouched
+    settings = FrameProcessor(model_dir, backend="torch", samples=4).settings
+    assert (settings.point_threshold, settings.point_threshold_far) == best
+    assert FrameProcessor(model_dir, backend="torch").settings.point_threshold_far is None
+    # a sweep without ramps writes a constant and drops the stale far end
+    assert main(args + ["--thresholds", "0.3,0.45"]) == 0
+    capsys.readouterr()
+    again = load_pipeline_config(model_dir)
+    assert "1x4" not in again.point_thresholds_far and again.threshold_far_for(1, 4) is None
+    # another setting's ramp survives a sweep of K = 4
+    write_pipeline_config(model_dir, replace(again, point_thresholds={**again.point_thresholds, "2x4": 0.1},
+                                             point_thresholds_far={"2x4": 0.6}))
+    assert main(args + ["--thresholds", "0.3"]) == 0
+    assert load_pipeline_config(model_dir).point_thresholds_far == {"2x4": 0.6}
+
+
 def test_far_thresholds_are_refused_where_no_ramp_can_be(model_dir, capsys):
     original = (model_dir / PIPELINE_CONFIG_NAME).read_text()
-    assert main(["calibrate-threshold", "--model", str(model_dir), "--thresholds", "0.3", "--far-thresholds", "0.6",
-                 "--samples", "4", "--write"]) == 2
-    assert "a ramp belongs to the model's default setting" in capsys.readouterr().err
     assert main(["calibrate-threshold", "--model", str(model_dir), "--thresholds", "0.3,0.5", "--far-thresholds",
                  "0.2", "--write"]) == 2
     assert "no ramp rises" in capsys.readouterr().err
     assert main(["calibrate-threshold", "--model", str(model_dir), "--far-thresholds", "x"]) == 2
     assert "--far-thresholds: expected comma-separated numbers" in capsys.readouterr().err
     assert (model_dir / PIPELINE_CONFIG_NAME).read_text() == original
+
+
+def test_the_chosen_threshold_is_reported_per_trajectory(radarhd_root, model_dir, capsys):
+    """The chosen ramp's figures on each validation trajectory alone, weighted by their frame counts,
+    give back its figures over all frames: the per-trajectory table is the same scoring, split."""
+    import pytest as _pytest
+
+    assert main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "200",
+                 "--thresholds", "0.05,0.3", "--far-thresholds", "0.6", "--criterion", "cd+mhd", "--write",
+                 "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    after = load_pipeline_config(model_dir)
+    sweep = after.info["threshold_sweep"]
+    per = sweep["chosen_per_trajectory"]
+    assert len(per) >= 2 and set(map(int, per)) <= {119, 126, 128, 133}
+    assert sum(m["frames"] for m in per.values()) == sweep["frames"]
+    near, far = after.point_threshold, after.point_threshold_far
+    chosen = sweep["per_threshold"][str(near)] if far is None else sweep["per_ramp"][f"{near}:{far}"]
+    for key in ("cd_mean", "mhd_mean"):
+        weighted = sum(m[key] * m["frames"] for m in per.values()) / sweep["frames"]
+        assert weighted == _pytest.approx(chosen[key], rel=1e-9)
+    assert "the chosen threshold on each trajectory:" in printed and f"trajectory {min(map(int, per))} (" in printed

@@ -89,3 +89,32 @@ def test_mean_bev_targets_hold_the_teachers_soft_output_and_need_intensity_targe
     assert _write(teacher, mask_only, config) == 0
     assert "target" not in json.loads((mask_only / "teacher.json").read_text())   # digest as before soft targets
     assert _write(teacher, mask_only, config, "--target", "mean_bev") == 2
+
+
+def test_a_settings_ramp_makes_the_masks_and_is_recorded(setup, tmp_path):
+    """A teacher setting with its own ramp (point_thresholds_far) writes the masks that ramp publishes,
+    the manifest records its far end, and a folder of the constant's masks is refused for it."""
+    from dataclasses import replace
+
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config, write_pipeline_config
+
+    teacher, targets, config = setup
+    assert _write(teacher, targets, config) == 0                             # the constant 0.4's masks
+    cfg = load_pipeline_config(teacher)
+    write_pipeline_config(teacher, replace(cfg, point_thresholds={"1x2": 0.05}, point_thresholds_far={"1x2": 0.6}))
+    assert _write(teacher, targets, config) == 2                             # not mixed with the constant's
+    ramp_targets = tmp_path / "ramp_targets"
+    assert _write(teacher, ramp_targets, config) == 0
+    manifest = json.loads((ramp_targets / "teacher.json").read_text())
+    assert (manifest["threshold"], manifest["threshold_far"]) == (0.05, 0.6)
+    data = load_config(str(config), DENOISER_DEFAULTS)["data"]
+    train, _ = make_sources(dict(data, teacher_targets=str(ramp_targets)))
+    proc = FrameProcessor(teacher, samples=2, backend="torch")
+    assert (proc.settings.point_threshold, proc.settings.point_threshold_far) == (0.05, 0.6)
+    constant = FrameProcessor(teacher, samples=2, backend="torch", point_threshold=0.05)
+    differs = False
+    for i in range(len(train)):
+        radar, target = train.load(i)
+        assert np.array_equal(target, proc.densify_bev(radar).polar_uint8)  # the ramp's mask
+        differs |= not np.array_equal(target, constant.densify_bev(radar).polar_uint8)
+    assert differs, "the ramp must change some mask for this test to mean anything"
