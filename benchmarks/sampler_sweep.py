@@ -105,15 +105,16 @@ def method_key(row: dict) -> str:
 
 def methods_view(rows: list[dict]) -> dict[str, dict]:
     """The rows' best-threshold figures keyed by :func:`method_key`, the layout the docs cite."""
-    return {method_key(r): {k: r[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold")}
-            for r in rows}
+    return {method_key(r): {k: r[k] for k in ("cd_mean", "cd_median", "mhd_mean", "mhd_median", "threshold", "threshold_far")
+                            if k in r} for r in rows}
 
 
 def markdown(rows: list[dict]) -> str:
     lines = ["| model | steps | K | threshold | CD mean | CD median | MHD mean | MHD median | point ECE | cell ECE | model ms (median) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['model']} | {r['steps']} | {r['samples']} | {r['threshold']} | {r['cd_mean']:.3f} | "
+        threshold = r["threshold"] if r.get("threshold_far") is None else f"{r['threshold']} -> {r['threshold_far']}"
+        lines.append(f"| {r['model']} | {r['steps']} | {r['samples']} | {threshold} | {r['cd_mean']:.3f} | "
                      f"{r['cd_median']:.3f} | {r['mhd_mean']:.3f} | {r['mhd_median']:.3f} | "
                      f"{r['point_reliability']['ece']:.3f} | {r['cell_reliability']['ece']:.4f} | "
                      f"{r['inference_ms_median']:.0f} |")

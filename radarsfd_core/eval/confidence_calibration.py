@@ -46,6 +46,7 @@ class ConfidenceCalibration(NamedTuple):
     range_edges_m: list[float] | None = None  # the range bands, where they were fitted
     range_maps: list[tuple[list[float], list[float]]] | None = None  # (x, y) per band
     brier_heldout: dict[str, float] | None = None  # raw / value map / range map, on the other half
+    threshold_far: float | None = None  # the far end of the setting's ramp; None = the constant ``threshold``
 
 
 #: a range band with fewer validation points than this takes the value map instead of its own
@@ -178,11 +179,13 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
         written = write_pipeline_config(processor.model_dir, updated)
     return ConfidenceCalibration(key, s.point_threshold, x, y, result["ece_raw"], result["ece_raw_heldout"],
                                  result["ece_calibrated_heldout"], result["points"], result["frames"], halves, written,
-                                 [float(e) for e in edges] if edges is not None else None, range_maps, brier)
+                                 [float(e) for e in edges] if edges is not None else None, range_maps, brier,
+                                 s.point_threshold_far)
 
 
 def format_confidence_calibration(r: ConfidenceCalibration) -> str:
-    lines = [f"setting {r.setting}, threshold {r.threshold}: {r.points} points on {r.frames} validation frames",
+    threshold = f"{r.threshold}" if r.threshold_far is None else f"{r.threshold} at 0 m -> {r.threshold_far} at 10.8 m"
+    lines = [f"setting {r.setting}, threshold {threshold}: {r.points} points on {r.frames} validation frames",
              f"  ECE raw {r.ece_raw:.4f}; held-out halves {r.halves}: raw {r.ece_raw_heldout:.4f} -> "
              f"calibrated {r.ece_calibrated_heldout:.4f}",
              "  map: " + ", ".join(f"{a:.3f}->{b:.3f}" for a, b in zip(r.x, r.y))]

@@ -136,3 +136,27 @@ def test_each_band_is_fitted_on_its_own_points():
     few = np.concatenate([np.ones(n, bool), np.zeros(MIN_BAND_POINTS - 1, bool)])
     maps = fit_range_maps(conf[: few.size], few, rows[: few.size], edges, 10, fallback)
     assert np.allclose(maps[0][1], 1.0) and maps[1] == fallback
+
+
+def test_a_settings_own_ramp_chooses_the_points_it_calibrates(tmp_path, radarhd_root, capsys):
+    """A setting with its own ramp (point_thresholds_far) is calibrated on exactly the points that ramp
+    publishes, and the record and the printed header name the ramp."""
+    from dataclasses import replace
+
+    from radarsfd_core.model.pipelines.radarsfd_pipeline import write_pipeline_config
+
+    model = tmp_path / "tiny"
+    make_tiny_pipeline(0, point_threshold=0.0, info={"name": "tiny"}).save_pretrained(model)
+    cfg = load_pipeline_config(model)
+    write_pipeline_config(model, replace(cfg, point_thresholds={"1x2": 0.05}, point_thresholds_far={"1x2": 0.6}))
+    assert main(["calibrate-confidence", "--model", str(model), "--radarhd", str(radarhd_root), "--every", "400",
+                 "--samples", "2", "--write", "--no-progress"]) == 0
+    assert "setting 1x2, threshold 0.05 at 0 m -> 0.6 at 10.8 m" in capsys.readouterr().out
+    record = load_pipeline_config(model).info["confidence_calibration"]["1x2"]
+    assert (record["threshold"], record["threshold_far"]) == (0.05, 0.6)
+    proc = FrameProcessor(model, backend="torch", samples=2)
+    constant = FrameProcessor(model, backend="torch", samples=2, point_threshold=0.05)
+    pairs = list_pairs(radarhd_root, "train", trajs=record["val_trajs"], every=400)
+    published = [len(proc.densify_bev(load_png(p.radar_path)).intensity) for p in pairs]
+    assert record["points"] == sum(published)
+    assert sum(published) != sum(len(constant.densify_bev(load_png(p.radar_path)).intensity) for p in pairs)
