@@ -160,7 +160,11 @@ def test_another_setting_gets_its_own_ramp_and_the_processor_follows_it(radarhd_
     assert (after.point_threshold, after.point_threshold_far) == (0.5, None)  # the default's is untouched
     settings = FrameProcessor(model_dir, backend="torch", samples=4).settings
     assert (settings.point_threshold, settings.point_threshold_far) == best
-    assert FrameProcessor(model_dir, backend="torch").settings.point_threshold_far is None
+    proc = FrameProcessor(model_dir, backend="torch")
+    assert proc.settings.point_threshold_far is None
+    updated = proc.update(samples=4)                                    # a running processor follows it too
+    assert (updated.point_threshold, updated.point_threshold_far) == best
+    assert proc.update(samples=1).point_threshold_far is None            # and back to the default's constant
     # a sweep without ramps writes a constant and drops the stale far end
     assert main(args + ["--thresholds", "0.3,0.45"]) == 0
     capsys.readouterr()
