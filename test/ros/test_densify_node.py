@@ -373,11 +373,20 @@ def test_bag_player_feeds_the_live_node(node, probe, sim_bag, sim_frames, tmp_pa
     t0 = time.monotonic()
     player = NodeProcess([sys.executable, "-m", "radarsfd_ros.bag_player", str(sim_bag), "--rate", "0.1",
                           "--topics", "/radar/adc"], tmp_path / "player.log")
+    def played_out() -> set:
+        return {stamp_key(m.header.stamp) for t, m in probe.received[POINTS] if t > t0}
+
     try:
         probe.spin_until(lambda: not player.alive(), 60, "the player to finish", node)
-        probe.spin_for(1.5)
+        # the last frames may still be in the node's worker: wait for them rather than a fixed time
+        end = time.monotonic() + 15.0
+        while len(played_out()) < len(stamps) and time.monotonic() < end:
+            probe.spin_for(0.2)
     finally:
         assert player.stop() == 0, player.log()
-    got = {stamp_key(m.header.stamp) for t, m in probe.received[POINTS] if t > t0}
+    got = played_out()
     assert got and got <= stamps, (got, stamps)
-    assert len(got) >= 2, f"only {len(got)} of {len(stamps)} played frames came out\n{player.log()}"
+    health = newest_diagnostics(probe, t0) or {}
+    assert len(got) >= 2, (f"only {len(got)} of {len(stamps)} played frames came out (node: received "
+                           f"{health.get('frames_received')}, dropped {health.get('frames_dropped')})\n{player.log()}"
+                           f"\nnode log:\n{node.log()[-2000:]}")
