@@ -141,14 +141,9 @@ def test_each_band_is_fitted_on_its_own_points():
 def test_a_settings_own_ramp_chooses_the_points_it_calibrates(tmp_path, radarhd_root, capsys):
     """A setting with its own ramp (point_thresholds_far) is calibrated on exactly the points that ramp
     publishes, and the record and the printed header name the ramp."""
-    from dataclasses import replace
-
-    from radarsfd_core.model.pipelines.radarsfd_pipeline import write_pipeline_config
-
     model = tmp_path / "tiny"
-    make_tiny_pipeline(0, point_threshold=0.0, info={"name": "tiny"}).save_pretrained(model)
-    cfg = load_pipeline_config(model)
-    write_pipeline_config(model, replace(cfg, point_thresholds={"1x2": 0.05}, point_thresholds_far={"1x2": 0.6}))
+    make_tiny_pipeline(0, point_threshold=0.0, point_thresholds={"1x2": 0.05}, point_thresholds_far={"1x2": 0.6},
+                       info={"name": "tiny"}).save_pretrained(model)
     assert main(["calibrate-confidence", "--model", str(model), "--radarhd", str(radarhd_root), "--every", "400",
                  "--samples", "2", "--write", "--no-progress"]) == 0
     assert "setting 1x2, threshold 0.05 at 0 m -> 0.6 at 10.8 m" in capsys.readouterr().out

@@ -190,8 +190,6 @@ def test_far_thresholds_are_refused_where_no_ramp_can_be(model_dir, capsys):
 def test_the_chosen_threshold_is_reported_per_trajectory(radarhd_root, model_dir, capsys):
     """The chosen ramp's figures on each validation trajectory alone, weighted by their frame counts,
     give back its figures over all frames: the per-trajectory table is the same scoring, split."""
-    import pytest as _pytest
-
     assert main(["calibrate-threshold", "--model", str(model_dir), "--radarhd", str(radarhd_root), "--every", "200",
                  "--thresholds", "0.05,0.3", "--far-thresholds", "0.6", "--criterion", "cd+mhd", "--write",
                  "--no-progress"]) == 0
@@ -205,5 +203,5 @@ def test_the_chosen_threshold_is_reported_per_trajectory(radarhd_root, model_dir
     chosen = sweep["per_threshold"][str(near)] if far is None else sweep["per_ramp"][f"{near}:{far}"]
     for key in ("cd_mean", "mhd_mean"):
         weighted = sum(m[key] * m["frames"] for m in per.values()) / sweep["frames"]
-        assert weighted == _pytest.approx(chosen[key], rel=1e-9)
+        assert weighted == pytest.approx(chosen[key], rel=1e-9)
     assert "the chosen threshold on each trajectory:" in printed and f"trajectory {min(map(int, per))} (" in printed
