@@ -50,7 +50,6 @@ __all__ = [
     "polar_uint8",
     "polar_to_cartesian_image",
     "point_mask",
-    "thin_range_runs",
     "point_threshold_rows",
     "points_to_polar_image",
 ]
@@ -101,32 +100,6 @@ def point_mask(bev: np.ndarray, threshold: float | np.ndarray) -> np.ndarray:
     the published points, and :func:`polar_uint8` is its image form.
     """
     return np.asarray(bev) > threshold
-
-
-def thin_range_runs(mask: np.ndarray, width: int) -> np.ndarray:
-    """The pixels of ``mask`` that lie within ``width`` pixels of the centre of their range run.
-
-    Why: a lidar sees a wall as a line one or two range pixels deep, while the densified radar
-    image paints it several pixels deep (its range blur), and each extra pixel is a point off the
-    wall that the scan never returns. A range run is a maximal stretch of True pixels along one
-    azimuth column (axis -2 of ``mask``, ``(..., range, azimuth)``); of each, the pixels whose row
-    ``r`` has ``|2 r - (start + end)| <= width`` are kept: the ``width`` pixels nearest its centre
-    (``width + 1`` where the run's length and ``width`` differ in parity, so the kept part stays
-    centred), the whole run where it is no longer than that. Returns a bool array of ``mask``'s shape.
-    """
-    if isinstance(width, bool) or not isinstance(width, (int, np.integer)) or width < 1:
-        raise ValueError(f"width: expected an integer >= 1, got {width!r}")
-    mask = np.asarray(mask, dtype=bool)
-    n_range = mask.shape[-2]
-    rows = np.arange(n_range, dtype=np.int32).reshape(n_range, 1)
-    before = np.zeros_like(mask)
-    before[..., 1:, :] = mask[..., :-1, :]
-    after = np.zeros_like(mask)
-    after[..., :-1, :] = mask[..., 1:, :]
-    # each run's first row, carried down the run; its last row, carried up it
-    start = np.maximum.accumulate(np.where(mask & ~before, rows, -1), axis=-2)
-    end = np.flip(np.minimum.accumulate(np.flip(np.where(mask & ~after, rows, n_range), axis=-2), axis=-2), axis=-2)
-    return mask & (np.abs(2 * rows - (start + end)) <= int(width))
 
 
 def polar_uint8(bev: np.ndarray, threshold: float | np.ndarray) -> np.ndarray:
