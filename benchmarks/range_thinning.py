@@ -1,6 +1,6 @@
 """Does thinning each wall to the centre of its range run lower the default's validation CD / MHD?
 
-    .venv/bin/python benchmarks/range_thinning.py --out docs/range_thinning.json [--model DIR]
+    .venv/bin/python benchmarks/range_thinning.py --out runs/range_thinning.json [--model DIR]
         [--every 10] [--widths 1,2,3,4,6,8] [--workers 1]
 
 Post-processing only (docs/training.md, section 31). The model densifies every ``every``-th frame
@@ -66,7 +66,7 @@ def _candidates() -> list[tuple[float, float]]:
 def _score_width(width: int, bevs: np.ndarray, lidars: np.ndarray) -> dict[tuple[float, float], list]:
     """Per-frame scores of every threshold candidate at one thinning width."""
     cands = _candidates()
-    rows = {c: point_threshold_rows(c[0], None if c[0] == c[1] else c[1]) for c in cands}
+    rows = {c: point_threshold_rows(*c) for c in cands}  # near = far is the constant's float
     scores: dict[tuple[float, float], list] = {c: [] for c in cands}
     for bev, lidar in zip(bevs, lidars):
         preds = {c: mask_uint8(thin_range_runs(point_mask(bev, rows[c]), width)) for c in cands}
