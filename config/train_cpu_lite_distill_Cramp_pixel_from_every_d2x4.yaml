@@ -9,10 +9,6 @@
 base: train_cpu_lite_distill_Cramp_2x4_from_every_d2x4.yaml
 run_dir: runs/lite_distill_Cramp_pixel_to_D
 pixel_loss:
-  weight: 1.0
-  l1: 1.0
-  pos_weight: 5.0
-  ssim: 0.2
-  dice: 0.5
+  weight: 1.0   # back on; its terms are train_cpu_default.yaml's (the base chain only zeroes the weight)
 training:
   max_minutes: 40
