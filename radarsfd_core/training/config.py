@@ -111,7 +111,11 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
                   lidar_latent_weight=1.0, predicted_latent_weight=1.0, lidar_target_weight=0.0,
                   # the teacher's occupied pixels (output > occupied_level) count occupied_weight times in
                   # the distillation L1; 1 = plain L1 (train_decoder.weighted_l1 says why)
-                  occupied_weight=1.0, occupied_level=0.05),
+                  occupied_weight=1.0, occupied_level=0.05,
+                  # the decoder adapted to the single step: its output on the U-Net's one-step latents
+                  # against the lidar target (train_decoder.weighted_mse), the lidar's occupied pixels
+                  # counting target_occupied_weight times
+                  predicted_target_weight=0.0, target_occupied_weight=1.0),
     validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8, criterion="cd"),
 )
 

@@ -9,6 +9,12 @@ that matter (:mod:`.decoder_latents`, computed once):
 
     L = w_lidar * L1(S(c(lidar_z)), T(c(lidar_z))) + w_pred * L1(S(c(pred_z)), T(c(pred_z)))
         [+ w_target * L1(S(c(lidar_z)), lidar target crop)]
+        [+ w_pred_target * MSE_occ(S(c(pred_z)), lidar target crop)]
+
+The last term adapts the decoder to what the single step hands it: the U-Net's one-step latent is
+not a clean lidar latent, and the autoencoder's decoder, trained on clean ones, draws it as thick
+walls. Against the lidar itself, a squared error makes the output the lidar's occupancy probability
+given that latent, which the point threshold then cuts (:func:`weighted_mse`).
 
 with ``c`` a random ``latent_crop`` window (the same for student S and teacher T, both fully
 convolutional) and T the teacher's decoder run on that crop. Validation decodes the teacher U-Net's
@@ -43,7 +49,7 @@ from radarsfd_core.training.distillation import ComponentDistiller, load_pretrai
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
 __all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder",
-           "weighted_l1"]
+           "weighted_l1", "weighted_mse"]
 
 
 class DistillationLatents(Dataset):
@@ -69,10 +75,10 @@ def _load_decoder(folder: Path) -> PixelShuffleDecoder:
     return PixelShuffleDecoder.from_pretrained(str(folder), use_safetensors=True, local_files_only=True)
 
 
-def check_occupied_weight(occupied_weight: float) -> None:
-    """``training.occupied_weight`` counts occupied pixels more, never less: >= 1 (1 = plain L1)."""
+def check_occupied_weight(occupied_weight: float, name: str = "training.occupied_weight") -> None:
+    """An occupied weight counts occupied pixels more, never less: >= 1 (1 = the plain mean)."""
     if occupied_weight < 1.0:
-        raise ConfigError(f"training.occupied_weight must be >= 1 (1 = plain L1), got {occupied_weight}")
+        raise ConfigError(f"{name} must be >= 1 (1 = the plain mean), got {occupied_weight}")
 
 
 def weighted_l1(out: torch.Tensor, target: torch.Tensor, occupied_weight: float = 1.0,
@@ -87,6 +93,19 @@ def weighted_l1(out: torch.Tensor, target: torch.Tensor, occupied_weight: float 
         return diff.mean()
     weight = 1.0 + (occupied_weight - 1.0) * (target > occupied_level).to(diff.dtype)
     return (weight * diff).sum() / weight.sum()
+
+
+def weighted_mse(out: torch.Tensor, target: torch.Tensor, occupied_weight: float = 1.0) -> torch.Tensor:
+    """Mean (out - target)^2 against a binary target, its occupied pixels (> 0.5) weighted
+    ``occupied_weight`` times. Why a squared error: per pixel it is least where the output is the
+    (weighted) probability that the lidar is there, w p / (w p + 1 - p), so a decoder trained with it
+    on the U-Net's latents publishes how sure it is of a wall rather than an all-or-nothing mask."""
+    check_occupied_weight(occupied_weight, "training.target_occupied_weight")
+    sq = (out.float() - target.float()) ** 2
+    if occupied_weight == 1.0:
+        return sq.mean()
+    weight = 1.0 + (occupied_weight - 1.0) * (target > 0.5).to(sq.dtype)
+    return (weight * sq).sum() / weight.sum()
 
 
 def latent_crop(gen: torch.Generator, hw: tuple[int, int], crop: list[int] | None) -> tuple[slice, slice]:
@@ -105,12 +124,13 @@ class DecoderTrainer(ComponentDistiller):
     defaults = DECODER_DEFAULTS
     component = "decoder"
     progress_label = "decoder"
-    progress_fields = ("loss", "l1_lidar", "l1_pred")
+    progress_fields = ("loss", "l1_lidar", "l1_pred", "mse_pred_target")
 
     def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
                  overrides: dict[str, Any] | None = None, build_cache_only: bool = False):
         super().__init__(config_path, resume, progress, overrides)
-        check_occupied_weight(float(self.settings["occupied_weight"]))  # at start, not after the latents are built
+        for key in ("occupied_weight", "target_occupied_weight"):  # at start, not after the latents are built
+            check_occupied_weight(float(self.settings[key]), f"training.{key}")
         self.build_cache_only = build_cache_only
         self.val_gts = None
 
@@ -134,7 +154,7 @@ class DecoderTrainer(ComponentDistiller):
         return True
 
     def build_dataset(self) -> Dataset:
-        need = float(self.settings["lidar_target_weight"]) > 0
+        need = float(self.settings["lidar_target_weight"]) > 0 or float(self.settings["predicted_target_weight"]) > 0
         return DistillationLatents(self.train_latents, self.train_pairs, self.config["data"]["lidar_target"], need)
 
     # -- model ---------------------------------------------------------------------------------
@@ -164,35 +184,43 @@ class DecoderTrainer(ComponentDistiller):
         rows, cols = latent_crop(generator, tuple(batch["pred_z"].shape[-2:]), s["latent_crop"])
         terms: dict[str, float] = {}
         loss = torch.zeros((), device=self.device)
-        student_lidar = None
+        student: dict[str, torch.Tensor] = {}
+        pred_target_weight = float(s["predicted_target_weight"])
         for kind, weight_key, name in (("lidar_z", "lidar_latent_weight", "l1_lidar"),
                                        ("pred_z", "predicted_latent_weight", "l1_pred")):
             weight = float(s[weight_key])
-            if weight <= 0:
+            if weight <= 0 and not (kind == "pred_z" and pred_target_weight > 0):
                 continue
             z = batch[kind][:, :, rows, cols].to(self.device).contiguous(memory_format=self.memory_format)
+            student[kind] = decode_latent(self.teacher.vae, z, self.model)
+            if weight <= 0:
+                continue
             with torch.no_grad():
                 target = decode_latent(self.teacher.vae, z)  # the teacher's own decoder, on the same crop
-            out = decode_latent(self.teacher.vae, z, self.model)
-            l1 = weighted_l1(out, target, float(s["occupied_weight"]), float(s["occupied_level"]))
+            l1 = weighted_l1(student[kind], target, float(s["occupied_weight"]), float(s["occupied_level"]))
             loss = loss + weight * l1
             terms[name] = float(l1.detach())
-            if kind == "lidar_z":
-                student_lidar = out
         if float(s["lidar_target_weight"]) > 0:
-            if student_lidar is None:
+            if "lidar_z" not in student:
                 raise ConfigError("training.lidar_target_weight needs lidar_latent_weight > 0")
-            f = self.model.upscale
-            lidar = batch["lidar"][..., rows.start * f if rows.start is not None else None:
-                                   rows.stop * f if rows.stop is not None else None,
-                                   cols.start * f if cols.start is not None else None:
-                                   cols.stop * f if cols.stop is not None else None].to(self.device)
-            target_l1 = (student_lidar - lidar).abs().mean()
+            target_l1 = (student["lidar_z"] - self._lidar_crop(batch, rows, cols)).abs().mean()
             loss = loss + float(s["lidar_target_weight"]) * target_l1
             terms["l1_target"] = float(target_l1.detach())
+        if pred_target_weight > 0:
+            mse = weighted_mse(student["pred_z"], self._lidar_crop(batch, rows, cols), float(s["target_occupied_weight"]))
+            loss = loss + pred_target_weight * mse
+            terms["mse_pred_target"] = float(mse.detach())
         # log.csv has one fixed header: its ``l1`` column holds the mean distillation L1 (both terms on the bar)
         distil = [terms[k] for k in ("l1_lidar", "l1_pred") if k in terms]
         return loss, dict(terms, loss=float(loss.detach()), l1=sum(distil) / max(1, len(distil)))
+
+    def _lidar_crop(self, batch: dict[str, torch.Tensor], rows: slice, cols: slice) -> torch.Tensor:
+        """The lidar target pixels under the latent window ``rows`` x ``cols``."""
+        f = self.model.upscale
+
+        def scaled(i: int | None) -> int | None:
+            return None if i is None else i * f
+        return batch["lidar"][..., scaled(rows.start):scaled(rows.stop), scaled(cols.start):scaled(cols.stop)].to(self.device)
 
     # -- validation ----------------------------------------------------------------------------
     @torch.no_grad()
