@@ -17,13 +17,17 @@ from scipy.spatial import cKDTree
 
 from radarsfd_core.radar.geometry import (
     EVAL_PIXEL_THRESHOLD,
+    cartesian_axes,
     cartesian_image_to_points,
+    check_polar_image,
     polar_to_cartesian_image,
+    polar_to_cartesian_index,
 )
 
 __all__ = [
     "FrameScore",
     "chamfer_mhd",
+    "lidar_distance_map",
     "plot_cdf",
     "polar_to_eval_points",
     "score_polar_pair",
@@ -62,6 +66,26 @@ def chamfer_mhd(points_a: np.ndarray, points_b: np.ndarray, tree_b: cKDTree | No
 def polar_to_eval_points(img_polar: np.ndarray) -> np.ndarray:
     """The points the protocol scores for one polar uint8 image (any azimuth width)."""
     return cartesian_image_to_points(polar_to_cartesian_image(img_polar), EVAL_PIXEL_THRESHOLD)
+
+
+def lidar_distance_map(lidar_polar: np.ndarray) -> np.ndarray:
+    """Metres from each polar pixel's raster cell to the nearest scored lidar point, ``(256, W)`` float32.
+
+    The distance the protocol would measure from a point predicted at that pixel to the lidar (the
+    cartesian raster, the pixel > 1 rule and the empty cloud's point (0, 0), as :func:`chamfer_mhd`),
+    so a training loss can weigh a false return by how far from the lidar it lies.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    img = check_polar_image(lidar_polar, "lidar_polar")
+    occupied = polar_to_cartesian_image(img) > EVAL_PIXEL_THRESHOLD
+    xs, ys = cartesian_axes()
+    if occupied.any():
+        dist = distance_transform_edt(~occupied, sampling=(xs[1] - xs[0], ys[1] - ys[0]))
+    else:  # the empty cloud's stand-in point (0, 0), which is no cell's centre
+        dist = np.hypot(xs[:, None], ys[None, :])
+    index = polar_to_cartesian_index(img.shape[0], img.shape[1])
+    return dist.ravel()[index].reshape(img.shape).astype(np.float32)
 
 
 def score_polar_pair(pred_polar: np.ndarray, gt_polar: np.ndarray) -> FrameScore:

@@ -158,6 +158,14 @@ def _polar_to_cart_index(n_range: int, n_az: int) -> np.ndarray:
     return xi * CART_Y_BINS + yi
 
 
+def polar_to_cartesian_index(n_range: int = N_RANGE, n_az: int = LIDAR_AZ_BINS) -> np.ndarray:
+    """The flat index of the evaluation raster's cell that each polar pixel lands in (row-major polar
+    order, read-only), as :func:`polar_to_cartesian_image` bins it."""
+    index = _polar_to_cart_index(n_range, n_az)
+    index.setflags(write=False)
+    return index
+
+
 def polar_to_cartesian_image(img_polar: np.ndarray) -> np.ndarray:
     """RadarHD's evaluation raster: polar image -> cartesian 256 x 512 image.
 

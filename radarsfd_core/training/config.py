@@ -115,7 +115,9 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
                   # the decoder adapted to the single step: its output on the U-Net's one-step latents
                   # against the lidar target (train_decoder.weighted_mse), the lidar's occupied pixels
                   # counting target_occupied_weight times
-                  predicted_target_weight=0.0, target_occupied_weight=1.0),
+                  predicted_target_weight=0.0, target_occupied_weight=1.0,
+                  # and what it draws there charged by its distance to the lidar, clipped at distance_clip_m
+                  predicted_distance_weight=0.0, distance_clip_m=0.5),
     validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8, criterion="cd"),
 )
 

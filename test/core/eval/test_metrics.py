@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from radarsfd_core.io.datasets.radarhd import list_pairs, load_png, radarhd_prediction_path
-from radarsfd_core.eval.metrics import FrameScore, chamfer_mhd, score_polar_pair, summarize
+from radarsfd_core.eval.metrics import FrameScore, chamfer_mhd, lidar_distance_map, polar_to_eval_points, score_polar_pair, summarize
 
 
 def test_chamfer_and_mhd_by_hand():
@@ -29,6 +29,29 @@ def test_identical_images_score_zero():
     img[100:102, 200:300] = 255
     s = score_polar_pair(img, img)
     assert s.cd == 0 and s.mhd == 0 and s.n_pred == s.n_gt > 0
+
+
+def test_the_distance_map_is_the_protocols_distance_from_a_pixel_to_the_lidar():
+    """Each polar pixel's value is what chamfer_mhd measures from a point predicted there alone."""
+    rng = np.random.default_rng(0)
+    lidar = np.zeros((256, 512), np.uint8)
+    lidar[120:122, 150:260] = 255
+    lidar[40, 400:420] = 255
+    dist = lidar_distance_map(lidar)
+    assert dist.shape == (256, 512) and dist.dtype == np.float32
+    gt = polar_to_eval_points(lidar)
+    for r, a in zip(rng.integers(0, 256, 60), rng.integers(0, 512, 60)):
+        one = np.zeros_like(lidar)
+        one[r, a] = 255
+        point = polar_to_eval_points(one)
+        assert len(point) == 1
+        assert dist[r, a] == pytest.approx(np.min(np.linalg.norm(gt - point[0], axis=1)), abs=1e-5)
+    assert float(dist[121, 200]) == 0.0
+    # no lidar return: distances to the empty cloud's stand-in point (0, 0), as chamfer_mhd counts them
+    empty = lidar_distance_map(np.zeros_like(lidar))
+    far = np.zeros_like(lidar)
+    far[255, 256] = 255
+    assert float(empty[255, 256]) == pytest.approx(float(np.linalg.norm(polar_to_eval_points(far)[0])), abs=1e-5)
 
 
 def test_summary_and_empty_summary():

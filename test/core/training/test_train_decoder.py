@@ -188,6 +188,32 @@ def test_the_decoder_learns_the_lidar_on_the_single_steps_latents(tmp_path, make
         DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, target_occupied_weight=0.5))
 
 
+def test_the_distance_term_charges_the_single_steps_returns_by_their_distance_to_the_lidar(
+        tmp_path, make_npz_pairs, teacher_dir, overrides):
+    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
+    over = overrides(pairs, teacher_dir, lidar_latent_weight=0.0, predicted_latent_weight=0.0,
+                     predicted_distance_weight=1.0, distance_clip_m=0.3)
+    trainer = DecoderTrainer(CONFIG, progress=False, overrides=over)
+    trainer.prepare()
+    modules, trainer.model = trainer.build_model()
+    batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
+    assert "lidar" not in batch and batch["lidar_distance"].shape == (2, 1, 256, 512)
+    loss, terms = trainer.training_loss(batch, torch.Generator().manual_seed(0))
+    assert "distance_pred" in terms and "mse_pred_target" not in terms
+
+    rows, cols = latent_crop(torch.Generator().manual_seed(0), tuple(batch["pred_z"].shape[-2:]), [8, 16])
+    f = trainer.model.upscale
+    with torch.no_grad():
+        out = decode_latent(trainer.teacher.vae, batch["pred_z"][:, :, rows, cols], trainer.model)
+    dist = batch["lidar_distance"][..., rows.start * f:rows.stop * f, cols.start * f:cols.stop * f]
+    expected = (out.clamp(min=0) * dist.clamp(max=0.3) / 0.3).mean()
+    assert float(loss.detach()) == pytest.approx(float(expected), rel=1e-5)
+    on_the_lidar = dict(batch, lidar_distance=torch.zeros_like(batch["lidar_distance"]))
+    assert trainer.training_loss(on_the_lidar, torch.Generator().manual_seed(0))[1]["distance_pred"] == 0.0
+    with pytest.raises(ConfigError, match="distance_clip_m"):
+        DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, distance_clip_m=0.0))
+
+
 def test_a_run_continues_from_a_trained_student_of_the_same_preset(tmp_path, make_npz_pairs, teacher_dir, overrides):
     """``init: pretrained`` starts a new run (new loss weight, new lr) from another run's best student."""
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
