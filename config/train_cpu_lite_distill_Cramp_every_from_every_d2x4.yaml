@@ -7,7 +7,7 @@
 #   cp cache/teacher_Cramp_2x4/*.png cache/teacher_Cramp_2x4_every/        # optional: saves ~6 minutes
 #   radarsfd distill-targets --teacher runs/cand30_C --steps 2 --samples 4 \
 #       --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml --out cache/teacher_Cramp_2x4_every   # resumes
-#   radarsfd train --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml --build-cache-only --max-minutes 90   # resumes; the build honours training.max_minutes
+#   radarsfd train --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml --build-cache-only   # resumes; no time budget unless --max-minutes
 #   radarsfd train --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml [--resume]   # -> runs/lite_distill_Cramp_every_to_D/best
 #   radarsfd train --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml --assemble runs/cand35_E \
 #       --parts-from models/radarsfd-cpu-fast-every-d2x4

@@ -7,7 +7,8 @@
     torchrun --nproc_per_node 4 -m radarsfd_core.cli train --config config/train_paper_recipe.yaml
 
 SIGTERM / SIGINT (Ctrl-C) write a checkpoint and exit 0; ``training.max_minutes`` stops on a
-wall-time budget. The best pipeline by validation CD is ``RUN_DIR/best/``. ``--assemble DIR
+wall-time budget. ``--build-cache-only`` runs to the end of the build unless ``--max-minutes`` is
+given: the config's budget is the training's, not the cache's. The best pipeline by validation CD is ``RUN_DIR/best/``. ``--assemble DIR
 --parts-from MODEL`` writes model directory DIR = MODEL's parts (its cheaper decoder and radar
 encoder) with ``RUN_DIR/best``'s U-Net, exported; MODEL must share the run's frozen autoencoder.
 """
@@ -74,6 +75,10 @@ def overrides_from(args: argparse.Namespace) -> dict:
         over.setdefault("training", {})["max_steps"] = args.max_steps
     if args.max_minutes is not None:
         over.setdefault("training", {})["max_minutes"] = args.max_minutes
+    elif getattr(args, "build_cache_only", False):
+        # building the cache is not training: the config's training budget does not cut it short
+        # (an explicit --max-minutes still does; SIGTERM stops it either way, and a rerun resumes)
+        over.setdefault("training", {})["max_minutes"] = None
     if args.run_dir is not None:
         over["run_dir"] = args.run_dir
     return over

@@ -144,6 +144,27 @@ def test_cli_train_debug_then_resume(tmp_path, radarhd_root, capsys):
     assert steps == [1, 2, 3, 4, 5, 6]  # resumed at 5; a fresh start would have logged 1..4 again
 
 
+def test_build_cache_only_is_not_cut_short_by_the_training_budget(tmp_path, make_npz_pairs):
+    """``--build-cache-only`` builds the whole cache whatever ``training.max_minutes`` says; an
+    explicit ``--max-minutes`` still bounds it (the build stops, saved, and resumes)."""
+    make_npz_pairs(tmp_path / "pairs")
+    config = tmp_path / "budget.yaml"
+    config.write_text(f"base: {CONFIG / 'train_debug.yaml'}\n"
+                      f"data: {{source: npz, npz_dir: {tmp_path / 'pairs'}, every: 1, val_every: 1, max_val_frames: 2}}\n"
+                      "latent_cache: {batch_size: 1}\ntraining: {max_minutes: 0.0}\n")
+
+    def build(run: str, *extra: str) -> dict:
+        assert cli_main(["train", "--config", str(config), "--run-dir", str(tmp_path / run), "--no-progress",
+                         "--build-cache-only", *extra]) == 0
+        (cache,) = [d for d in (tmp_path / run / "latent_cache").iterdir() if d.is_dir()]
+        return json.loads((cache / "meta.json").read_text())
+
+    bounded = build("bounded", "--max-minutes", "0")
+    assert bounded["n_done"] < bounded["n"]
+    whole = build("whole")
+    assert whole["n_done"] == whole["n"] > 1
+
+
 def test_cli_train_autoencoder_debug_then_resume(tmp_path, radarhd_root):
     run = tmp_path / "ae"
     args = ["train-autoencoder", "--config", str(CONFIG / "train_autoencoder_debug.yaml"), "--run-dir", str(run),
