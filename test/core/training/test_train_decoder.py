@@ -156,6 +156,21 @@ def test_weighted_mse_is_least_at_the_weighted_occupancy_probability():
         weighted_mse(target, target, 0.5)
 
 
+def _single_step_terms(over: dict, key: str):
+    """A trainer of ``over``, one batch of two pairs, its loss and terms, and what the student draws
+    from the batch's ``pred_z`` under the loss's crop next to the batch image ``key`` under it."""
+    trainer = DecoderTrainer(CONFIG, progress=False, overrides=over)
+    trainer.prepare()
+    modules, trainer.model = trainer.build_model()
+    batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
+    loss, terms = trainer.training_loss(batch, torch.Generator().manual_seed(0))
+    rows, cols = latent_crop(torch.Generator().manual_seed(0), tuple(batch["pred_z"].shape[-2:]), [8, 16])
+    f = trainer.model.upscale
+    with torch.no_grad():
+        out = decode_latent(trainer.teacher.vae, batch["pred_z"][:, :, rows, cols], trainer.model)
+    return trainer, batch, loss, terms, out, batch[key][..., rows.start * f:rows.stop * f, cols.start * f:cols.stop * f]
+
+
 def test_the_decoder_learns_the_lidar_on_the_single_steps_latents(tmp_path, make_npz_pairs, teacher_dir, overrides):
     """``predicted_target_weight``: the student's decoding of the U-Net's one-step latent (``pred_z``)
     is scored against the lidar target pixels under the same crop, and nothing else when the
@@ -163,19 +178,8 @@ def test_the_decoder_learns_the_lidar_on_the_single_steps_latents(tmp_path, make
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     over = overrides(pairs, teacher_dir, lidar_latent_weight=0.0, predicted_latent_weight=0.0,
                      predicted_target_weight=1.0, target_occupied_weight=4.0)
-    trainer = DecoderTrainer(CONFIG, progress=False, overrides=over)
-    trainer.prepare()
-    modules, trainer.model = trainer.build_model()
-    batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
-    assert "lidar" in batch
-    loss, terms = trainer.training_loss(batch, torch.Generator().manual_seed(0))
+    trainer, batch, loss, terms, out, lidar = _single_step_terms(over, "lidar")
     assert set(terms) >= {"mse_pred_target", "loss"} and "l1_pred" not in terms and "l1_lidar" not in terms
-
-    rows, cols = latent_crop(torch.Generator().manual_seed(0), tuple(batch["pred_z"].shape[-2:]), [8, 16])
-    f = trainer.model.upscale
-    with torch.no_grad():
-        out = decode_latent(trainer.teacher.vae, batch["pred_z"][:, :, rows, cols], trainer.model)
-    lidar = batch["lidar"][..., rows.start * f:rows.stop * f, cols.start * f:cols.stop * f]
     assert out.shape == lidar.shape
     assert float(loss.detach()) == pytest.approx(float(weighted_mse(out, lidar, 4.0)), rel=1e-5)
     loss.backward()
@@ -193,19 +197,9 @@ def test_the_distance_term_charges_the_single_steps_returns_by_their_distance_to
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     over = overrides(pairs, teacher_dir, lidar_latent_weight=0.0, predicted_latent_weight=0.0,
                      predicted_distance_weight=1.0, distance_clip_m=0.3)
-    trainer = DecoderTrainer(CONFIG, progress=False, overrides=over)
-    trainer.prepare()
-    modules, trainer.model = trainer.build_model()
-    batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
+    trainer, batch, loss, terms, out, dist = _single_step_terms(over, "lidar_distance")
     assert "lidar" not in batch and batch["lidar_distance"].shape == (2, 1, 256, 512)
-    loss, terms = trainer.training_loss(batch, torch.Generator().manual_seed(0))
     assert "distance_pred" in terms and "mse_pred_target" not in terms
-
-    rows, cols = latent_crop(torch.Generator().manual_seed(0), tuple(batch["pred_z"].shape[-2:]), [8, 16])
-    f = trainer.model.upscale
-    with torch.no_grad():
-        out = decode_latent(trainer.teacher.vae, batch["pred_z"][:, :, rows, cols], trainer.model)
-    dist = batch["lidar_distance"][..., rows.start * f:rows.stop * f, cols.start * f:cols.stop * f]
     expected = (out.clamp(min=0) * dist.clamp(max=0.3) / 0.3).mean()
     assert float(loss.detach()) == pytest.approx(float(expected), rel=1e-5)
     on_the_lidar = dict(batch, lidar_distance=torch.zeros_like(batch["lidar_distance"]))
