@@ -64,7 +64,9 @@ DENOISER_DEFAULTS: dict[str, Any] = dict(
         path=None,  # local AutoencoderTiny dir (ours from train-autoencoder, or a real TAESD)
         preset=None,  # random-init preset used when path is null or missing: debug / smoke tests only
     ),
-    latent_cache=dict(enabled=True, dir="cache/latents", batch_size=16),  # dir null: RUN_DIR/latent_cache
+    # dir null: RUN_DIR/latent_cache; encoder: torch | onnxruntime (the frozen encoder on ONNX Runtime,
+    # CPU float32: several times faster on a CPU, training/cache_encoder.py says why)
+    latent_cache=dict(enabled=True, dir="cache/latents", batch_size=16, encoder="torch"),
     model=dict(
         mode="diffusion",  # diffusion | regressor
         conditioning="concat",  # concat | cross_attn

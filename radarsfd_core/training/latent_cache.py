@@ -26,9 +26,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from radarsfd_core.errors import DatasetError
+from radarsfd_core.errors import ConfigError, DatasetError
 from radarsfd_core.model.models.autoencoder import autoencoder_fingerprint
 from radarsfd_core.model.models.conditioning import encode_latent, radar_latent
+from radarsfd_core.training.cache_encoder import OnnxRuntimeEncoder, check_cache_encoder
 from radarsfd_core.training.data import PairSource, lidar_to_target
 
 log = logging.getLogger(__name__)
@@ -54,11 +55,11 @@ class SiblingLatents:
     """The latents that complete sibling caches of ``out`` hold, by pair name.
 
     A sibling has the same autoencoder, alignment and target (the directory name up to the pairs key)
-    and, where its meta records them, the same source kind and autocast, so a copied row is the row
-    this build would have encoded.
+    and, where its meta records them, the same source kind, autocast and encoder (torch where it
+    records none), so a copied row is the row this build would have encoded.
     """
 
-    def __init__(self, out: Path, kind: str, autocast: str):
+    def __init__(self, out: Path, kind: str, autocast: str, encoder: str = "torch"):
         self.rows: dict[str, tuple[int, int]] = {}  # pair name -> (sibling number, row)
         self.arrays: list[tuple[np.ndarray, np.ndarray]] = []
         self.names: list[str] = []
@@ -68,6 +69,8 @@ class SiblingLatents:
             if sibling == out or "names" not in meta or meta.get("n_done") != meta.get("n"):
                 continue
             if meta.get("kind", kind) != kind or meta.get("autocast", autocast) != autocast:
+                continue
+            if meta.get("encoder", "torch") != encoder:
                 continue
             try:
                 radar_z, lidar_z = (open_latent_array(sibling / f, meta["n"], "r") for f in ("radar_z.npy", "lidar_z.npy"))
@@ -119,23 +122,32 @@ def build_latent_cache(
     autocast_dtype: torch.dtype | None = torch.bfloat16,
     progress: bool = True,
     should_stop: Any = None,
+    encoder: str = "torch",
+    threads: int | None = None,
 ) -> LatentCache:
     """Encode all pairs of ``source`` (or finish an interrupted build) and return the memmaps.
 
     ``should_stop`` (a callable) is polled between batches; when it returns True the build stops
     after saving its progress (``meta.json`` ``n_done`` < ``n``) and :class:`CacheInterrupted` is raised.
+    ``encoder``: who runs the frozen encoder, ``"torch"`` or ``"onnxruntime"`` (CPU only, float32,
+    ``threads`` threads; :mod:`.cache_encoder`). It is recorded in ``meta.json``: a resumed build
+    goes on with the encoder it started with, and a sibling built by the other one is not copied.
     """
     device = torch.device(device)
+    check_cache_encoder(encoder)
+    if encoder == "onnxruntime" and (device.type != "cpu" or autocast_dtype is not None):
+        raise ConfigError("latent_cache.encoder: onnxruntime builds on the CPU in float32 "
+                          "(training.device cpu, training.autocast none)")
     out = cache_dir_for(root, vae, source, alignment, lidar_target)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # a second trainer on the same cache waits for the first build
         return _build_locked(vae, source, out, alignment, lidar_target, batch_size, device, autocast_dtype,
-                             progress, should_stop)
+                             progress, should_stop, encoder, threads)
 
 
 def _build_locked(vae, source, out, alignment, lidar_target, batch_size, device, autocast_dtype, progress,
-                  should_stop) -> LatentCache:
+                  should_stop, encoder, threads) -> LatentCache:
     meta_path = out / "meta.json"
     n = len(source)
     meta: dict[str, Any] = {}
@@ -150,12 +162,14 @@ def _build_locked(vae, source, out, alignment, lidar_target, batch_size, device,
     autocast = str(autocast_dtype).removeprefix("torch.") if autocast_dtype else "none"
     if not meta:
         meta = dict(n=n, n_done=0, alignment=alignment, lidar_target=lidar_target, pairs_key=source.key,
-                    kind=source.kind, autocast=autocast, names=source.names(),
+                    kind=source.kind, autocast=autocast, encoder=encoder, names=source.names(),
                     created=time.strftime("%Y-%m-%dT%H:%M:%S"))
         meta_path.write_text(json.dumps(meta))
+    encoder = meta.get("encoder", "torch")  # a resumed build keeps the encoder it started with
     if start < n:
         vae = vae.to(device, memory_format=torch.channels_last).eval()
-        siblings = SiblingLatents(out, source.kind, autocast)
+        runner = OnnxRuntimeEncoder(vae, threads) if encoder == "onnxruntime" else None
+        siblings = SiblingLatents(out, source.kind, autocast, encoder)
         reused: dict[str, int] = meta.setdefault("reused_from", {})
         names = source.names()
         bar = tqdm(total=n, initial=start, desc="latent cache", unit="pair", disable=not progress, dynamic_ncols=True)
@@ -174,8 +188,9 @@ def _build_locked(vae, source, out, alignment, lidar_target, batch_size, device,
                 radar = torch.from_numpy(np.stack([p[0] for p in pairs]).astype(np.float32) / 255.0)[:, None]
                 lidar = torch.from_numpy(np.stack([lidar_to_target(p[1], lidar_target) for p in pairs]))[:, None]
                 with ctx():
-                    rz = radar_latent(vae, radar.to(device).contiguous(memory_format=torch.channels_last), alignment)
-                    lz = encode_latent(vae, lidar.to(device).contiguous(memory_format=torch.channels_last))
+                    rz = radar_latent(vae, radar.to(device).contiguous(memory_format=torch.channels_last), alignment,
+                                      encoder=runner)
+                    lz = encode_latent(vae, lidar.to(device).contiguous(memory_format=torch.channels_last), runner)
                 radar_z[encode] = rz.float().cpu().numpy().astype(np.float16)
                 lidar_z[encode] = lz.float().cpu().numpy().astype(np.float16)
             bar.update(len(idx))

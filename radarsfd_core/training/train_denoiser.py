@@ -217,7 +217,8 @@ class DenoiserTrainer(Trainer):
             def build(should_stop, progress: bool):
                 return build_latent_cache(self.vae, self.train_pairs, root, self.config["model"]["alignment"],
                                           self.config["data"]["lidar_target"], cache_settings["batch_size"],
-                                          self.device, self.amp_dtype, progress, should_stop=should_stop)
+                                          self.device, self.amp_dtype, progress, should_stop=should_stop,
+                                          encoder=cache_settings["encoder"], threads=self.settings["threads"])
 
             complete = True
             if self.ranks.is_main:

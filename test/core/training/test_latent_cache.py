@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.models import build_autoencoder
 from radarsfd_core.model.models.conditioning import encode_latent, radar_latent
 from radarsfd_core.training.data import make_sources
@@ -96,3 +97,47 @@ def test_a_sibling_encoded_under_another_autocast_or_unfinished_is_not_reused(tm
     (unfinished["dir"] / "meta.json").write_text(json.dumps(dict(meta, n_done=1)))
     again = build_latent_cache(vae, source.subset([0, 1, 3]), tmp_path / "d", **build)
     assert json.loads((again["dir"] / "meta.json").read_text())["reused_from"] == {}
+
+
+@pytest.mark.parametrize("alignment", ["resize_latent", "resize_bev"])
+def test_onnxruntime_builds_the_cache_torch_would(tmp_path, source, alignment):
+    """``encoder="onnxruntime"``: the same latents as torch's build to float16 storage, recorded as such."""
+    torch.manual_seed(0)
+    vae = build_autoencoder("tiny").eval()
+    build = dict(alignment=alignment, lidar_target="binary", batch_size=2, autocast_dtype=None, progress=False)
+    by_torch = build_latent_cache(vae, source, tmp_path / "torch", **build)
+    by_ort = build_latent_cache(vae, source, tmp_path / "ort", encoder="onnxruntime", threads=1, **build)
+    for key in ("radar_z", "lidar_z"):
+        a, b = np.asarray(by_torch[key], np.float32), np.asarray(by_ort[key], np.float32)
+        assert np.abs(a).max() > 0.1  # not an empty comparison
+        np.testing.assert_allclose(b, a, atol=1e-4, rtol=1.5e-3)  # one float16 step apart at most
+    assert json.loads((by_ort["dir"] / "meta.json").read_text())["encoder"] == "onnxruntime"
+    assert json.loads((by_torch["dir"] / "meta.json").read_text())["encoder"] == "torch"
+
+
+def test_the_encoder_is_kept_on_resume_and_not_mixed_across_siblings(tmp_path, source):
+    vae = build_autoencoder("tiny").eval()
+    build = dict(alignment="resize_latent", lidar_target="binary", batch_size=1, autocast_dtype=None, progress=False)
+    calls = iter([False, True])
+    with pytest.raises(CacheInterrupted):
+        build_latent_cache(vae, source, tmp_path / "c", encoder="onnxruntime", should_stop=lambda: next(calls, True),
+                           **build)
+    resumed = build_latent_cache(vae, source, tmp_path / "c", **build)  # asked for torch: goes on as it began
+    meta = json.loads((resumed["dir"] / "meta.json").read_text())
+    assert meta["encoder"] == "onnxruntime" and meta["n_done"] == len(source)
+    fresh = build_latent_cache(vae, source, tmp_path / "fresh", encoder="onnxruntime", **build)
+    np.testing.assert_array_equal(np.asarray(resumed["lidar_z"]), np.asarray(fresh["lidar_z"]))
+
+    sibling = build_latent_cache(vae, source.subset([0, 1]), tmp_path / "s", encoder="onnxruntime", **build)
+    assert sibling["dir"].parent == tmp_path / "s"
+    by_torch = build_latent_cache(vae, source.subset([0, 1, 2]), tmp_path / "s", **build)
+    assert json.loads((by_torch["dir"] / "meta.json").read_text())["reused_from"] == {}
+
+
+def test_cache_encoder_settings_are_checked(tmp_path, source):
+    vae = build_autoencoder("tiny").eval()
+    with pytest.raises(ConfigError, match="latent_cache.encoder"):
+        build_latent_cache(vae, source, tmp_path / "c", "resize_latent", encoder="tensorrt", progress=False)
+    with pytest.raises(ConfigError, match="float32"):
+        build_latent_cache(vae, source, tmp_path / "c", "resize_latent", encoder="onnxruntime",
+                           autocast_dtype=torch.bfloat16, progress=False)
