@@ -4,10 +4,10 @@
         [--config config/train_cpu_lite_latent_only_every.yaml] [--pairs 256] [--threads 2]
 
 The config's training pairs (its autoencoder, alignment and lidar target), the first ``--pairs`` of
-them, are encoded into two fresh caches in a temporary folder: once with
-``latent_cache.encoder: torch`` and once with ``onnxruntime``. Written: pairs a second for each
-(the ONNX export and its check included), the speed-up, and the largest gap between the two
-caches' float16 latents. No cache outside the temporary folder is read or written.
+them, are encoded into fresh caches in a temporary folder, twice with ``latent_cache.encoder:
+torch`` and twice with ``onnxruntime`` (in the order torch, onnxruntime, onnxruntime, torch).
+Written: each build's seconds, pairs a second from each encoder's mean (the ONNX export and its
+check included), the speed-up, and the largest gap between the two encoders' float16 latents. No cache outside the temporary folder is read or written.
 """
 
 from __future__ import annotations
@@ -40,20 +40,22 @@ def main() -> None:
     train, _ = make_sources(cfg["data"])
     pairs = train.subset(list(range(min(args.pairs, len(train)))))
     vae = build_components(cfg)["vae"].eval()
-    results, caches = {}, {}
+    seconds: dict[str, list[float]] = {"torch": [], "onnxruntime": []}
+    caches = {}
     with tempfile.TemporaryDirectory() as folder:
-        for encoder in ("torch", "onnxruntime"):
+        # each encoder twice, in the order A B B A, so neither gains from the other's warm file cache
+        for run, encoder in enumerate(("torch", "onnxruntime", "onnxruntime", "torch")):
             start = time.perf_counter()
-            cache = build_latent_cache(vae, pairs, Path(folder) / encoder, cfg["model"]["alignment"],
+            cache = build_latent_cache(vae, pairs, Path(folder) / f"{run}-{encoder}", cfg["model"]["alignment"],
                                        cfg["data"]["lidar_target"], cfg["latent_cache"]["batch_size"],
                                        autocast_dtype=None, encoder=encoder, threads=args.threads)
-            seconds = time.perf_counter() - start
+            seconds[encoder].append(time.perf_counter() - start)
             caches[encoder] = {k: np.asarray(cache[k], np.float32) for k in ("radar_z", "lidar_z")}
-            results[encoder] = {"seconds": seconds, "pairs_per_s": len(pairs) / seconds}
+    results = {e: {"seconds": s, "pairs_per_s": len(pairs) / float(np.mean(s))} for e, s in seconds.items()}
     gap = max(float(np.abs(caches["torch"][k] - caches["onnxruntime"][k]).max()) for k in ("radar_z", "lidar_z"))
     report = {"config": str(args.config), "pairs": len(pairs), "threads": args.threads,
               "cpu": platform.processor() or platform.machine(), "torch": torch.__version__, **results,
-              "speedup": results["torch"]["seconds"] / results["onnxruntime"]["seconds"],
+              "speedup": results["onnxruntime"]["pairs_per_s"] / results["torch"]["pairs_per_s"],
               "max_abs_latent_gap": gap}
     args.out.write_text(json.dumps(report, indent=1) + "\n")
     print(f"{len(pairs)} pairs: torch {results['torch']['pairs_per_s']:.2f} pairs/s, onnxruntime "
