@@ -7,7 +7,8 @@ The config's training pairs (its autoencoder, alignment and lidar target), the f
 them, are encoded into fresh caches in a temporary folder, twice with ``latent_cache.encoder:
 torch`` and twice with ``onnxruntime`` (in the order torch, onnxruntime, onnxruntime, torch).
 Written: each build's seconds, pairs a second from each encoder's mean (the ONNX export and its
-check included), the speed-up, and the largest gap between the two encoders' float16 latents. No cache outside the temporary folder is read or written.
+check included), the speed-up, and the largest gap between the two encoders' float16 latents.
+No cache outside the temporary folder is read or written.
 """
 
 from __future__ import annotations

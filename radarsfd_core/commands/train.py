@@ -8,8 +8,8 @@
 
 SIGTERM / SIGINT (Ctrl-C) write a checkpoint and exit 0; ``training.max_minutes`` stops on a
 wall-time budget. ``--build-cache-only`` runs to the end of the build unless ``--max-minutes`` is
-given: the config's budget is the training's, not the cache's. The best pipeline by validation CD is ``RUN_DIR/best/``. ``--assemble DIR
---parts-from MODEL`` writes model directory DIR = MODEL's parts (its cheaper decoder and radar
+given: the config's budget is the training's, not the cache's. The best pipeline by validation CD
+is ``RUN_DIR/best/``. ``--assemble DIR --parts-from MODEL`` writes model directory DIR = MODEL's parts (its cheaper decoder and radar
 encoder) with ``RUN_DIR/best``'s U-Net, exported; MODEL must share the run's frozen autoencoder.
 """
 

@@ -147,21 +147,16 @@ def check_polar_image(img: np.ndarray, name: str = "img", n_az: int | None = Non
 
 
 @lru_cache(maxsize=8)
-def _polar_to_cart_index(n_range: int, n_az: int) -> np.ndarray:
-    """Flat cartesian index of every polar pixel (row-major polar order), computed once."""
+def polar_to_cartesian_index(n_range: int = N_RANGE, n_az: int = LIDAR_AZ_BINS) -> np.ndarray:
+    """The flat index of the evaluation raster's cell that each polar pixel lands in (row-major polar
+    order), computed once and read-only: every caller shares it."""
     ranges, azimuths = polar_axes(n_range, n_az)
     r, a = np.meshgrid(ranges, azimuths, indexing="ij")
     x, y = r * np.cos(a), r * np.sin(a)
     xs, ys = cartesian_axes()
     xi = np.clip(np.searchsorted(xs, x.ravel(), side="left"), 0, CART_X_BINS - 1)
     yi = np.clip(np.searchsorted(ys, y.ravel(), side="left"), 0, CART_Y_BINS - 1)
-    return xi * CART_Y_BINS + yi
-
-
-def polar_to_cartesian_index(n_range: int = N_RANGE, n_az: int = LIDAR_AZ_BINS) -> np.ndarray:
-    """The flat index of the evaluation raster's cell that each polar pixel lands in (row-major polar
-    order, read-only), as :func:`polar_to_cartesian_image` bins it."""
-    index = _polar_to_cart_index(n_range, n_az)
+    index = xi * CART_Y_BINS + yi
     index.setflags(write=False)
     return index
 
@@ -177,7 +172,7 @@ def polar_to_cartesian_image(img_polar: np.ndarray) -> np.ndarray:
     reproduces the reference to 0.001 m (see test_metrics.py).
     """
     img = check_polar_image(img_polar, "img_polar")
-    flat = _polar_to_cart_index(img.shape[0], img.shape[1])
+    flat = polar_to_cartesian_index(img.shape[0], img.shape[1])
     values = img.ravel()
     nonzero = values > 0
     cart = np.zeros(CART_X_BINS * CART_Y_BINS, dtype=img.dtype)

@@ -22,7 +22,8 @@ import torch
 from torch import nn
 
 from radarsfd_core.errors import CheckpointError, ConfigError
-from radarsfd_core.model.backends.graphs import OPSET
+from radarsfd_core.model.backends.graphs import OPSET, onnx_gap_to_torch
+from radarsfd_core.model.backends.onnxruntime_backend import session_options
 from radarsfd_core.model.models.autoencoder import ae_in_channels
 
 __all__ = ["CACHE_ENCODERS", "OnnxRuntimeEncoder", "check_cache_encoder"]
@@ -73,11 +74,8 @@ class OnnxRuntimeEncoder:
                                   dynamic_axes={"x": {0: "batch", 2: "height", 3: "width"},
                                                 "latents": {0: "batch", 2: "latent_height", 3: "latent_width"}},
                                   opset_version=OPSET, dynamo=False)
-            options = ort.SessionOptions()
-            options.intra_op_num_threads = int(threads or 0)  # 0: ONNX Runtime's own choice
-            options.inter_op_num_threads = 1
-            self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-            gap = float(np.abs(self._run(example) - module(example).numpy()).max())
+            gap = onnx_gap_to_torch(path, module, (example,), ["x"])
+            self.session = ort.InferenceSession(str(path), session_options(threads), providers=["CPUExecutionProvider"])
         if not gap <= TOLERANCE:
             raise CheckpointError(f"latent cache encoder: the ONNX export differs from torch by {gap:.2e} "
                                   f"(> {TOLERANCE:.0e}); build the cache with latent_cache.encoder: torch")

@@ -205,10 +205,10 @@ class DecoderTrainer(ComponentDistiller):
         for kind, weight_key, name in (("lidar_z", "lidar_latent_weight", "l1_lidar"),
                                        ("pred_z", "predicted_latent_weight", "l1_pred")):
             weight = float(s[weight_key])
-            if weight <= 0 and not (kind == "pred_z" and (pred_target_weight > 0 or distance_weight > 0)):
-                continue
-            z = batch[kind][:, :, rows, cols].to(self.device).contiguous(memory_format=self.memory_format)
-            student[kind] = decode_latent(self.teacher.vae, z, self.model)
+            lidar_terms = kind == "pred_z" and (pred_target_weight > 0 or distance_weight > 0)
+            if weight > 0 or lidar_terms:
+                z = batch[kind][:, :, rows, cols].to(self.device).contiguous(memory_format=self.memory_format)
+                student[kind] = decode_latent(self.teacher.vae, z, self.model)
             if weight <= 0:
                 continue
             with torch.no_grad():

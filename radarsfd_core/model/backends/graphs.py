@@ -287,7 +287,7 @@ def _graph_modules(pipe: Any) -> dict[str, tuple[Any, tuple, list[str], list[str
     }, int(t_single)
 
 
-def _check_against_torch(path: Path, module: Any, example: tuple, input_names: list[str]) -> float:
+def onnx_gap_to_torch(path: Path, module: Any, example: tuple, input_names: list[str]) -> float:
     """Max |ORT - torch| of the saved graph on the example inputs (export self-test)."""
     import numpy as np
     import onnxruntime as ort
@@ -345,7 +345,7 @@ def export_graphs(model_dir: str | Path, tolerance: float = 1e-4) -> Path:
                 staged.append((probe, final))
                 onnx.save(graph, str(probe))
                 onnx.checker.check_model(str(probe), full_check=True)
-                diff = _check_against_torch(probe, module, _batched_example(name), ins)
+                diff = onnx_gap_to_torch(probe, module, _batched_example(name), ins)
                 if not diff < tolerance:
                     raise CheckpointError(f"onnx export: {name} graph differs from torch by {diff:.3g} (> {tolerance:g})")
                 entries[name] = {"file": final.name, "sha256": file_sha256(probe), "inputs": ins, "outputs": outs,

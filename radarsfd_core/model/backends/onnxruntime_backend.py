@@ -45,6 +45,21 @@ def _import_ort() -> Any:
     return onnxruntime
 
 
+def session_options(threads: int | None) -> Any:
+    """The ORT session options of every graph the product runs: ``threads`` intra-op threads (0 or
+    None: ORT's choice), one inter-op thread, all graph optimisations, no busy-waiting."""
+    ort = _import_ort()
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = int(threads or 0)
+    so.inter_op_num_threads = 1
+    # no busy-waiting between operators: when other processes compete for the cores (the normal
+    # state of a robot computer) spinning threads take CPU time from the working one
+    # (docs/inference.md, measured 1.5x slower with 2 spinning threads under contention)
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return so
+
+
 def ort_providers(device: str) -> list[Any]:
     """ORT execution providers for ``device`` (``cpu``, ``cuda``, ``cuda:N``); ConfigError when absent."""
     ort = _import_ort()
@@ -101,14 +116,7 @@ class OnnxRuntimeBackend(InferenceBackend):
     def session(self, name: str) -> Any:
         """The ORT session of graph ``name`` (created on first use; the multi-step ones only when needed)."""
         if name not in self._sessions:
-            so = self._ort.SessionOptions()
-            so.intra_op_num_threads = self._threads
-            so.inter_op_num_threads = 1
-            # no busy-waiting between operators: when other processes compete for the cores (the normal
-            # state of a robot computer) spinning threads take CPU time from the working one
-            # (docs/inference.md, measured 1.5x slower with 2 spinning threads under contention)
-            so.add_session_config_entry("session.intra_op.allow_spinning", "0")
-            so.graph_optimization_level = self._ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+            so = session_options(self._threads)
             path = self.manifest.graphs[name]
             try:
                 self._sessions[name] = self._ort.InferenceSession(str(path), so, providers=self._providers)
