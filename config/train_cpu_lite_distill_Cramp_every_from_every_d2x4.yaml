@@ -1,11 +1,10 @@
 # Section 30's distillation on every training frame rather than every 4th (docs/training.md section 35):
 # the student starts from the default's U-Net (radarsfd-cpu-fast-every-d2x4, D) and learns, with the
-# latent MSE alone, the mask C (runs/cand30_C) publishes at 2 steps x K = 4 with its ramp 0.2 -> 0.25,
-# on all the training trajectories' frames (no mirror: the teacher labels the frames it is given).
-# Section 30's masks are per-frame seeded, so its 4,779 PNGs may be copied into the new folder first
-# (distill-targets keeps existing masks and labels the rest).
-#   cp cache/teacher_Cramp_2x4/*.png cache/teacher_Cramp_2x4_every/        # optional: saves ~6 minutes
-#   radarsfd distill-targets --teacher runs/cand30_C --steps 2 --samples 4 \
+# latent MSE alone, the mask C publishes at 2 steps x K = 4 with its ramp, on all the training
+# trajectories' frames (no mirror: the teacher labels the frames it is given). C is section 30's
+# teacher rebuilt and kept in the repository (teachers/radarsfd-cpu-fast-every-C, section 38); the
+# latent cache is encoded on ONNX Runtime (about 30 minutes for the 19,085 pairs on two cores).
+#   radarsfd distill-targets --teacher teachers/radarsfd-cpu-fast-every-C --steps 2 --samples 4 \
 #       --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml --out cache/teacher_Cramp_2x4_every   # resumes
 #   radarsfd train --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml --build-cache-only   # resumes; no time budget unless --max-minutes
 #   radarsfd train --config config/train_cpu_lite_distill_Cramp_every_from_every_d2x4.yaml [--resume]   # -> runs/lite_distill_Cramp_every_to_D/best
@@ -18,3 +17,5 @@ data:
   teacher_targets: cache/teacher_Cramp_2x4_every
 training:
   max_minutes: 40
+latent_cache:
+  encoder: onnxruntime
