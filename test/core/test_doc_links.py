@@ -14,7 +14,7 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DOCUMENTS = [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs").glob("*.md")),
-             *sorted((REPO_ROOT / "models").glob("*/README.md"))]
+             *sorted((REPO_ROOT / "models").glob("*/README.md")), *sorted((REPO_ROOT / "teachers").glob("*/README.md"))]
 _LINK = re.compile(r"\]\(([^)\s]+)\)")
 _EXTERNAL = ("http://", "https://", "mailto:")
 
