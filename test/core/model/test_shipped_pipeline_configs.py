@@ -1,4 +1,4 @@
-"""The shipped models' pipeline_config.json: valid through PipelineConfig, provenance the repository can resolve."""
+"""The shipped models' and kept teachers' pipeline_config.json: valid through PipelineConfig, provenance the repository can resolve."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from radarsfd_core.model.pipelines.radarsfd_pipeline import load_pipeline_config
 from radarsfd_core.training.config import config_reference
 
 REPO = Path(__file__).resolve().parents[3]
-SHIPPED = sorted(p.parent for p in (REPO / "models").glob("*/pipeline_config.json"))
+# the shipped models and the teachers kept beside them (teachers/): both must name a config of this repository
+SHIPPED = sorted(p.parent for folder in ("models", "teachers") for p in (REPO / folder).glob("*/pipeline_config.json"))
 
 
 @pytest.mark.skipif(not SHIPPED, reason="no shipped model under models/")

@@ -46,7 +46,6 @@ def test_teacher_setting_has_its_own_ramp_and_runs(teacher):
     key = setting_key(steps, samples)
     near, far = config.point_thresholds[key], config.point_thresholds_far[key]
     assert 0.0 <= near < far < 1.0
-    assert (REPO / config.info["config"]).is_file(), "its training config is not a file of the repository"
     processor = FrameProcessor(teacher, steps=steps, samples=samples, backend="torch", torch_threads=1)
     radar = np.random.default_rng(0).integers(0, 256, (256, 64), dtype=np.uint8)
     result = processor.densify_bev(radar)
