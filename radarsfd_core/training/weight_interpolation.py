@@ -57,6 +57,13 @@ def _unet_config(model_dir: Path) -> dict:
     return {k: v for k, v in json.loads(path.read_text()).items() if not k.startswith("_")}
 
 
+def _unet_provenance(info: dict) -> tuple[str | None, dict | None]:
+    """The training config and validation of a model's U-Net: an assembled model records them under
+    ``info["unet"]``, a training run's ``best`` directory at the top level of ``info``."""
+    unet = info.get("unet") or {}
+    return unet.get("config", info.get("config")), unet.get("val", info.get("val"))
+
+
 def interpolate_unet_dirs(base_dir: str | Path, finetuned_dir: str | Path, alpha: float,
                           out_dir: str | Path, export: bool = True) -> Path:
     """A model directory = ``base_dir``'s parts with the U-Net interpolated towards
@@ -78,7 +85,10 @@ def interpolate_unet_dirs(base_dir: str | Path, finetuned_dir: str | Path, alpha
         raise ConfigError(f"interpolate: {base_dir} is a {base_cfg.mode} U-Net and {finetuned_dir} a {tuned_cfg.mode} one")
     unet, tuned = load_unet(base_dir / "unet"), load_unet(finetuned_dir / "unet")
     unet.load_state_dict(interpolate_state_dicts(unet.state_dict(), tuned.state_dict(), alpha))
-    # assemble_with_component records the base as ``teacher`` and the fine-tuned model as ``source``
+    # assemble_with_component records the base as ``teacher`` and the fine-tuned model as ``source``;
+    # the blend's top-level info.config stays the base's (its other parts'), so the U-Net's own
+    # training config is named here
+    (base_config, base_val), (tuned_config, tuned_val) = _unet_provenance(base_cfg.info), _unet_provenance(tuned_cfg.info)
     info = dict(method="weight interpolation (1 - alpha) * base + alpha * finetuned", alpha=float(alpha),
-                base_val=base_cfg.info.get("unet", {}).get("val"), finetuned_val=tuned_cfg.info.get("unet", {}).get("val"))
+                base_config=base_config, base_val=base_val, finetuned_config=tuned_config, finetuned_val=tuned_val)
     return assemble_with_component(base_dir, "unet", unet, finetuned_dir, out_dir, base_cfg.point_threshold, info, export)

@@ -81,3 +81,21 @@ def test_unets_of_another_latent_space_setting_or_shape_are_refused(tmp_path, ba
         interpolate_state_dicts(good, other, 0.5)
     with pytest.raises(ConfigError, match="different tensors"):
         interpolate_state_dicts(good, {k: v for k, v in good.items() if k != name}, 0.5)
+
+
+def test_the_blend_names_the_training_config_and_validation_of_each_unet(tmp_path, base):
+    """A fine-tuned U-Net usually comes from a training run's ``best`` (config and validation at the
+    top of ``info``), the base from an assembled model (under ``info["unet"]``): both are recorded."""
+    run_val = {"cd_mean": 0.15, "mhd_mean": 0.12}
+    tuned = _finetuned(base, tmp_path / "tuned", info={"config": "config/finetune.yaml", "val": run_val})
+    pipe = RadarSFDPipeline.from_pretrained(base)
+    assembled_base = tmp_path / "assembled"
+    RadarSFDPipeline(pipe.vae, pipe.unet, pipe.scheduler,
+                     replace(pipe.config, info={"config": "config/parts.yaml",
+                                                "unet": {"config": "config/base_unet.yaml", "val": {"cd_mean": 0.2}}}),
+                     decoder=pipe.decoder, radar_encoder=pipe.radar_encoder).save_pretrained(assembled_base)
+    out = interpolate_unet_dirs(assembled_base, tuned, 0.5, tmp_path / "blend", export=False)
+    info = json.loads((out / "pipeline_config.json").read_text())["info"]
+    assert info["unet"]["finetuned_config"] == "config/finetune.yaml" and info["unet"]["finetuned_val"] == run_val
+    assert info["unet"]["base_config"] == "config/base_unet.yaml" and info["unet"]["base_val"] == {"cd_mean": 0.2}
+    assert info["config"] == "config/parts.yaml"
