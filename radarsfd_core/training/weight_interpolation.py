@@ -59,9 +59,10 @@ def _unet_config(model_dir: Path) -> dict:
 
 def _unet_provenance(info: dict) -> tuple[str | None, dict | None]:
     """The training config and validation of a model's U-Net: an assembled model records them under
-    ``info["unet"]``, a training run's ``best`` directory at the top level of ``info``."""
-    unet = info.get("unet") or {}
-    return unet.get("config", info.get("config")), unet.get("val", info.get("val"))
+    ``info["unet"]``, a training run's ``best`` directory at the top level of ``info``. A model with an
+    ``info["unet"]`` never falls back to the top level, which names the config of its other parts."""
+    source = info["unet"] if isinstance(info.get("unet"), dict) else info
+    return source.get("config"), source.get("val")
 
 
 def interpolate_unet_dirs(base_dir: str | Path, finetuned_dir: str | Path, alpha: float,

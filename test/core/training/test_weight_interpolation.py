@@ -99,3 +99,7 @@ def test_the_blend_names_the_training_config_and_validation_of_each_unet(tmp_pat
     assert info["unet"]["finetuned_config"] == "config/finetune.yaml" and info["unet"]["finetuned_val"] == run_val
     assert info["unet"]["base_config"] == "config/base_unet.yaml" and info["unet"]["base_val"] == {"cd_mean": 0.2}
     assert info["config"] == "config/parts.yaml"
+    # a blend as the base has no single training config: nothing is named, not its parts' config
+    again = json.loads((interpolate_unet_dirs(out, tuned, 0.5, tmp_path / "blend2", export=False)
+                        / "pipeline_config.json").read_text())["info"]["unet"]
+    assert again["base_config"] is None and again["base_val"] is None
