@@ -1,6 +1,6 @@
 """How fast does a latent cache build, with the frozen encoder in torch or in ONNX Runtime?
 
-    .venv/bin/python benchmarks/bench_cache_encoder.py --out docs/bench_cache_encoder.json \
+    .venv/bin/python benchmarks/bench_cache_encoder.py --out docs/results/bench_cache_encoder.json \
         [--config config/train_cpu_lite_latent_only_every.yaml] [--pairs 256] [--threads 2]
 
 The config's training pairs (its autoencoder, alignment and lidar target), the first ``--pairs`` of

@@ -1,6 +1,6 @@
 """Decoder cost in ONNX Runtime: the shipped TAESD decoder per stage / per layer, and cheaper candidates.
 
-    .venv/bin/python benchmarks/bench_decoder.py --out docs/bench_decoder.json [--vae models/radarsfd-cpu-s/vae]
+    .venv/bin/python benchmarks/bench_decoder.py --out docs/results/bench_decoder.json [--vae models/radarsfd-cpu-s/vae]
         [--repeats 30] [--threads 1 2] [--candidates shuffle2 shuffle2_lite shuffle4]
         [--model-dirs models/radarsfd-cpu-s models/radarsfd-cpu-s-fastdec]
 

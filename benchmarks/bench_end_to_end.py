@@ -1,6 +1,6 @@
 """End-to-end latency on this CPU: raw ADC -> BEV -> model -> points + occupancy, torch vs the compiled backend.
 
-    .venv/bin/python benchmarks/bench_end_to_end.py --out docs/bench_end_to_end.json [--model DIR]
+    .venv/bin/python benchmarks/bench_end_to_end.py --out docs/results/bench_end_to_end.json [--model DIR]
         [--frames 60] [--threads 2] [--radarhd-frames 10]
 
 One run reports:

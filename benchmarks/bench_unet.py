@@ -5,7 +5,7 @@ does not depend on the values) is exported with the single step's timestep fixed
 ``single_step.onnx``) and run in ONNX Runtime with the backend's session options, and in torch
 eager, candidates interleaved call by call so they share the machine's load::
 
-    .venv/bin/python benchmarks/bench_unet.py --out docs/bench_unet.json --threads 1 2
+    .venv/bin/python benchmarks/bench_unet.py --out docs/results/bench_unet.json --threads 1 2
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ only, a private ROS_DOMAIN_ID. Set-ups:
   ``qos_overrides./radar/adc.subscription.reliability:=reliable``, no profile;
 * ``reliable+profile``: both.
 
-    .venv/bin/python benchmarks/frame_delivery.py --seconds 30 --out docs/frame_delivery.json
+    .venv/bin/python benchmarks/frame_delivery.py --seconds 30 --out docs/results/frame_delivery.json
 
 The node runs the shipped model by default (``--model-dir`` for another), as a user would start it.
 The figures depend on the machine's load (the development machine is shared: say so with them).

@@ -1,6 +1,6 @@
 """Does ONNX Runtime static int8 quantisation of the single-step graph keep validation accuracy?
 
-    .venv/bin/python benchmarks/int8_quantization.py --out docs/int8_quantization.json [--model DIR]
+    .venv/bin/python benchmarks/int8_quantization.py --out docs/results/int8_quantization.json [--model DIR]
         [--every 20] [--calibration-frames 64] [--threads 2]
 
 The model's ``single_step.onnx`` is quantised with ``onnxruntime.quantization.quantize_static``

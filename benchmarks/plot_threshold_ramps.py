@@ -1,6 +1,6 @@
 """Plot a model's threshold sweep: validation CD + MHD of every (threshold at 0 m, at 10.8 m) pair.
 
-    python benchmarks/plot_threshold_ramps.py models/radarsfd-cpu-fast-every-d2x4 docs/threshold_ramps_every_d2x4.png
+    python benchmarks/plot_threshold_ramps.py models/radarsfd-cpu-fast-every-d2x4 docs/results/threshold_ramps_every_d2x4.png
 
 Reads ``info.threshold_sweep`` of ``MODEL/pipeline_config.json`` as ``radarsfd calibrate-threshold
 --far-thresholds ... --write`` stored it (``per_threshold``: the constants, ``per_ramp``: the rising

@@ -9,7 +9,7 @@ or ``ros2 bag record /radarsfd/points /radarsfd/occupancy /radarsfd/bev`` on a l
 
     radarsfd simulate --out /tmp/corridor --frames 12 --seed 0
     bag_replay /tmp/corridor --out /tmp/replay --write-bag /tmp/replay_outputs
-    python benchmarks/render_ros_outputs.py /tmp/replay_outputs --input-bag /tmp/corridor --out docs/ros_outputs.png
+    python benchmarks/render_ros_outputs.py /tmp/replay_outputs --input-bag /tmp/corridor --out docs/results/ros_outputs.png
 """
 
 from __future__ import annotations

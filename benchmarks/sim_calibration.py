@@ -18,7 +18,7 @@ Usage::
 
     python benchmarks/sim_calibration.py [--real ROOT] [--frames-per-scene 12] [--out docs]
 
-Writes ``docs/sim_calibration.json`` and ``docs/sim_calibration.png``. Without the real data
+Writes ``docs/results/sim_calibration.json`` and ``docs/results/sim_calibration.png``. Without the real data
 (``../shared/radarhd``) it reports the simulated numbers only.
 """
 

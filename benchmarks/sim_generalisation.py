@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/sim_generalisation.py --out docs/sim_generalisation.json \
+    python benchmarks/sim_generalisation.py --out docs/results/sim_generalisation.json \
         --model cpu-s=models/radarsfd-cpu-s --model control=runs/cpu_sim_control/best \
         --model sim-mix=runs/cpu_sim_mix/best \
         --sim seen=cache/sim_eval_train --sim similar=cache/sim_eval_similar --sim unseen=cache/sim_eval_unseen

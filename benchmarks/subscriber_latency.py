@@ -1,6 +1,6 @@
 """Latency an external subscriber sees: raw ADC frame stamp -> arrival of the node's point cloud.
 
-    .venv/bin/python benchmarks/subscriber_latency.py --frames 60 --out docs/subscriber_latency.json
+    .venv/bin/python benchmarks/subscriber_latency.py --frames 60 --out docs/results/subscriber_latency.json
 
 ``densify_node`` is started exactly as a user would, with NO parameters (so the default backend
 and precision run); this process publishes the 1.57 MB AWR1843 16SC2 frame on ``/radar/adc`` with
