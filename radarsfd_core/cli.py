@@ -74,7 +74,7 @@ def build_parser(argv: Sequence[str]) -> tuple[argparse.ArgumentParser, object |
     chosen = next((a for a in argv if not a.startswith("-")), None)
     module = None
     for name, (module_name, help_text) in SUBCOMMANDS.items():
-        p = sub.add_parser(name, description=help_text)  # no help=: the grouped epilog lists the commands
+        p = sub.add_parser(name, prog=f"radarsfd {name}", description=help_text)  # no help=: the grouped epilog lists the commands
         if name == chosen:
             module = importlib.import_module(module_name)
             module.add_arguments(p)
