@@ -1,5 +1,9 @@
 """Inference backends: torch vs ONNX Runtime parity on real RadarHD frames, export, the auto fallback,
-missing / corrupt / stale graphs, precision auto-selection, and the CUDA path where a GPU exists."""
+missing / corrupt / stale graphs, precision auto-selection, and the CUDA path where a GPU exists.
+
+Parity runs on the shipped default model's own graphs (``models/<DEFAULT_MODEL_NAME>/*.onnx`` and its
+``onnx_manifest.json``) against its torch pipeline: those are the graphs the node runs by default. A
+regressor (no shipped one) is covered by a tiny seeded regressor exported here."""
 
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ import numpy as np
 import pytest
 import torch
 
+from radarsfd_core.defaults import DEFAULT_MODEL_NAME
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.datasets.radarhd import list_pairs, load_png
@@ -26,8 +31,8 @@ from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 from radarsfd_core.model.precision import auto_precision, cpu_flags, has_native_bf16, resolve_precision
 
 REPO = Path(__file__).resolve().parents[3]
-SHIPPED = REPO / "models" / "radarsfd-cpu-s"
-REGRESSOR = REPO / "models" / "radarsfd-cpu-s-regressor"
+#: the one shipped model (the default): its committed graphs, not a fresh export, are what parity checks
+SHIPPED = REPO / "models" / DEFAULT_MODEL_NAME
 #: validation trajectory of the training split (never the test split)
 VAL_TRAJ = 119
 #: share of BEV pixels on which both backends must agree about "point or not"
@@ -50,7 +55,21 @@ def real_frames(radarhd_root) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def shipped_backends() -> tuple[TorchBackend, OnnxRuntimeBackend]:
-    return (load_backend(SHIPPED, "torch", precision="float32"), load_backend(SHIPPED, "onnxruntime"))
+    """The default model as torch (float32, the graphs' precision) and as its shipped ONNX graphs."""
+    ort_b = load_backend(SHIPPED, "onnxruntime")
+    assert ort_b.model_dir.resolve() == SHIPPED.resolve()  # the committed graphs, not a re-export
+    return (load_backend(SHIPPED, "torch", precision="float32"), ort_b)
+
+
+@pytest.fixture(scope="module")
+def tiny_regressor_dir(tmp_path_factory) -> Path:
+    """A tiny seeded regressor (one step from x_T = 0), saved and exported: no regressor ships any more."""
+    pipe = make_tiny_pipeline(seed=5, mode="regressor", prediction_type="sample", init_noise="zero")
+    with torch.no_grad():
+        pipe.vae.decoder.layers[-1].bias.fill_(0.5)  # mid-range BEV, not clamped to 0
+    path = pipe.save_pretrained(tmp_path_factory.mktemp("regressor") / "m")
+    export_graphs(path)
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -96,11 +115,27 @@ def test_shipped_model_multistep_parity(shipped_backends, real_frames):
     assert _agreement(ref.bev, got.bev, torch_b.config.point_threshold).min() >= MIN_AGREEMENT
 
 
-def test_regressor_parity_on_real_frames(real_frames):
-    torch_b = load_backend(REGRESSOR, "torch", precision="float32")
+def test_shipped_graphs_are_the_manifests_and_run_the_shipped_weights():
+    """The parity above is about the committed graphs: the manifest's sha256 of each graph and of
+    each weight file is what lies in the model directory (else the ONNX side would be a stand-in)."""
+    import hashlib
+
+    manifest = json.loads((SHIPPED / MANIFEST_NAME).read_text())
+    for name, graph in manifest["graphs"].items():
+        assert (SHIPPED / graph["file"]).is_file(), name
+        assert hashlib.sha256((SHIPPED / graph["file"]).read_bytes()).hexdigest() == graph["sha256"], name
+    for rel, digest in manifest["sources"].items():
+        assert hashlib.sha256((SHIPPED / rel).read_bytes()).hexdigest() == digest, rel
+    assert manifest["decoder"] == "decoder" and manifest["radar_encoder"] == "radar_encoder"
+
+
+def test_regressor_parity_on_real_frames(tiny_regressor_dir, real_frames):
+    torch_b = load_backend(tiny_regressor_dir, "torch", precision="float32")
+    assert torch_b.config.mode == "regressor"
     ref = torch_b(real_frames[:3])
-    got = load_backend(REGRESSOR, "onnxruntime")(real_frames[:3])
-    assert _agreement(ref.bev, got.bev, torch_b.config.point_threshold).min() >= MIN_AGREEMENT
+    got = load_backend(tiny_regressor_dir, "onnxruntime")(real_frames[:3])
+    assert ref.bev.std() > 1e-3  # not a clamped constant
+    assert np.abs(ref.bev - got.bev).max() < 1e-4
 
 
 def test_exported_tiny_pipeline_matches_torch(tiny_dir):
@@ -153,10 +188,9 @@ def test_manifest_records_weights_and_graphs(tiny_dir):
 
 
 def test_shipped_graphs_fit_the_size_budget():
-    for model in (SHIPPED, REGRESSOR):
-        verify_graphs(model)
-        total = sum(p.stat().st_size for p in model.rglob("*") if p.is_file())
-        assert total <= 30e6, f"{model.name}: {total / 1e6:.1f} MB"
+    verify_graphs(SHIPPED)
+    total = sum(p.stat().st_size for p in SHIPPED.rglob("*") if p.is_file())
+    assert total <= 30e6, f"{SHIPPED.name}: {total / 1e6:.1f} MB"
 
 
 # ---------------------------------------------------------------------------------------- fallback

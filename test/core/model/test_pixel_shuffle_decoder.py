@@ -1,6 +1,9 @@
 """The cheaper decoder component: shapes and config round trip, the exact fold of the shipped
 decoder's full-resolution stage, torch vs ONNX Runtime parity of a directory that carries it, and
-the stale checks that cover it (changed, added, removed)."""
+the stale checks that cover it (changed, added, removed).
+
+The shipped default model carries a decoder component and the same ``ae_cpu`` vae the decoder was
+folded from; a directory without a decoder is a tiny pipeline exported here (none ships any more)."""
 
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 
+from radarsfd_core.defaults import DEFAULT_MODEL_NAME
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.backends import load_backend
 from radarsfd_core.model.backends.graphs import MANIFEST_NAME, export_graphs, verify_graphs
@@ -23,7 +27,8 @@ from radarsfd_core.model.pipelines.radarsfd_pipeline import RadarSFDPipeline
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 
 REPO = Path(__file__).resolve().parents[3]
-SHIPPED = REPO / "models" / "radarsfd-cpu-s"
+#: the one shipped model: it has a ``decoder/`` component beside its vae
+SHIPPED = REPO / "models" / DEFAULT_MODEL_NAME
 SHIPPED_VAE = SHIPPED / "vae"
 
 
@@ -102,6 +107,24 @@ def exported_with_decoder(tmp_path_factory) -> tuple[RadarSFDPipeline, Path]:
     return plain, path
 
 
+@pytest.fixture(scope="module")
+def exported_without_decoder(exported_with_decoder, tmp_path_factory) -> Path:
+    """The same tiny pipeline without a decoder component, saved and exported (decodes with its vae)."""
+    plain, _ = exported_with_decoder
+    path = plain.save_pretrained(tmp_path_factory.mktemp("plaindec") / "without_decoder")
+    export_graphs(path)
+    return path
+
+
+def test_the_shipped_model_decodes_with_its_decoder_component():
+    """The default model's decoder is the pixel-shuffle one, and its torch pipeline uses it."""
+    backend = load_backend(SHIPPED, "torch", precision="float32")
+    assert isinstance(backend.pipeline.decoder, PixelShuffleDecoder)
+    z = torch.randn(1, 4, 32, 64, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        assert decode_bev(backend.pipeline.decoder, z).shape == (1, 1, 256, 512)
+
+
 def test_export_parity_with_the_decoder(exported_with_decoder):
     plain, dec_dir = exported_with_decoder
     assert (dec_dir / "decoder" / "config.json").is_file()
@@ -121,16 +144,32 @@ def test_export_parity_with_the_decoder(exported_with_decoder):
     assert single.bev.shape == (256, 512)
 
 
+@pytest.mark.parametrize("change", ["decoder_weight", "decoder_removed"])
+def test_stale_check_covers_the_shipped_decoder(tmp_path, change):
+    """The shipped graphs were exported with its decoder: changing or removing it makes them stale."""
+    model = Path(shutil.copytree(SHIPPED, tmp_path / "m"))
+    verify_graphs(model)
+    if change == "decoder_weight":
+        weights = model / "decoder" / "diffusion_pytorch_model.safetensors"
+        data = bytearray(weights.read_bytes())
+        data[-3] ^= 0x01
+        weights.write_bytes(bytes(data))
+    else:
+        shutil.rmtree(model / "decoder")
+    with pytest.raises(CheckpointError, match="stale.*decoder/"):
+        verify_graphs(model)
+
+
 @pytest.mark.parametrize("change, message", [
     ("decoder_weight", "stale.*decoder/diffusion_pytorch_model.safetensors changed"),
     ("decoder_config", "stale.*decoder/config.json changed"),
     ("decoder_removed", "stale.*decoder/.*removed"),
     ("decoder_added", "stale.*decoder/.*added"),
 ])
-def test_stale_check_covers_the_decoder(exported_with_decoder, tmp_path, change, message):
+def test_stale_check_covers_the_decoder(exported_with_decoder, exported_without_decoder, tmp_path, change, message):
     _, dec_dir = exported_with_decoder
-    # "added": the shipped directory, exported without a decoder, gains one
-    model = Path(shutil.copytree(SHIPPED if change == "decoder_added" else dec_dir, tmp_path / "m"))
+    # "added": a directory exported without a decoder gains one
+    model = Path(shutil.copytree(exported_without_decoder if change == "decoder_added" else dec_dir, tmp_path / "m"))
     verify_graphs(model)
     if change == "decoder_weight":
         weights = model / "decoder" / "diffusion_pytorch_model.safetensors"
@@ -150,13 +189,16 @@ def test_stale_check_covers_the_decoder(exported_with_decoder, tmp_path, change,
         load_backend(model, "onnxruntime")
 
 
-def test_manifest_names_the_decoder(exported_with_decoder):
+def test_manifest_names_the_decoder(exported_with_decoder, exported_without_decoder):
     import json
 
     _, dec_dir = exported_with_decoder
-    plain, dec = (json.loads((d / MANIFEST_NAME).read_text()) for d in (SHIPPED, dec_dir))
+    plain, dec, shipped = (json.loads((d / MANIFEST_NAME).read_text())
+                           for d in (exported_without_decoder, dec_dir, SHIPPED))
     assert plain.get("decoder", "vae") == "vae" and not any(k.startswith("decoder/") for k in plain["sources"])
-    assert dec["decoder"] == "decoder" and len(dec["sources"]["decoder/diffusion_pytorch_model.safetensors"]) == 64
+    for manifest in (dec, shipped):
+        assert manifest["decoder"] == "decoder"
+        assert len(manifest["sources"]["decoder/diffusion_pytorch_model.safetensors"]) == 64
 
 
 def test_levels_init_copies_the_levels_it_keeps():
