@@ -1,8 +1,8 @@
 """Decoder cost in ONNX Runtime: the shipped TAESD decoder per stage / per layer, and cheaper candidates.
 
-    .venv/bin/python benchmarks/bench_decoder.py --out docs/results/bench_decoder.json [--vae models/radarsfd-cpu-s/vae]
+    .venv/bin/python benchmarks/bench_decoder.py --out docs/results/bench_decoder.json [--vae models/radarsfd-cpu-fast-every-d2x4/vae]
         [--repeats 30] [--threads 1 2] [--candidates shuffle2 shuffle2_lite shuffle4]
-        [--model-dirs models/radarsfd-cpu-s models/radarsfd-cpu-s-fastdec]
+        [--model-dirs models/radarsfd-cpu-fast-every-d2x4 OTHER_MODEL]
 
 Each decoder is exported as the ``decode`` graph computes it (latent [1,4,32,64] -> BEV [1,1,256,512]
 clamped to [0, 1]; opset 17, the same ORT session options as the backend: no spinning, all graph
@@ -118,7 +118,7 @@ def _profile(path: Path, threads: int, z: np.ndarray, calls: int, tmp: str, tag:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--vae", default="models/radarsfd-cpu-s/vae")
+    parser.add_argument("--vae", default="models/radarsfd-cpu-fast-every-d2x4/vae")
     parser.add_argument("--out", default=None, help="JSON file to write")
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])

@@ -71,7 +71,7 @@ def main() -> int:
     parser.add_argument("out", type=Path, help="JSON file to write")
     parser.add_argument("--before", type=Path, default=None, help="checkout of the code to compare against")
     parser.add_argument("--radarhd", type=Path, default=(REPO.parent / "shared" / "radarhd").resolve())
-    parser.add_argument("--model", type=Path, default=REPO / "models" / "radarsfd-cpu-s")
+    parser.add_argument("--model", type=Path, default=REPO / "models/radarsfd-cpu-fast-every-d2x4")
     parser.add_argument("--every", type=int, default=50, help="keep frame indices divisible by N (default 50: 74 frames)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--variants", default="before,serial,default")

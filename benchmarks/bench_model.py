@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_model.py                          # shipped architecture, random weights
     .venv/bin/python benchmarks/bench_model.py --pipeline runs/cpu_default/best --json out/bench_model.json
     .venv/bin/python benchmarks/bench_model.py --steps 1 4 --samples 1 4 --dtypes float32 bfloat16 --repeats 20
-    .venv/bin/python benchmarks/bench_model.py --pipeline models/radarsfd-cpu-s --backends torch onnxruntime
+    .venv/bin/python benchmarks/bench_model.py --pipeline models/radarsfd-cpu-fast-every-d2x4 --backends torch onnxruntime
 
 Weights do not change the latency, so without ``--pipeline`` a random pipeline of the shipped
 architecture (``bev_cpu`` autoencoder, ``cpu_small`` U-Net, concat, resize_latent) is timed.

@@ -1,7 +1,7 @@
 """Which sampling setting to use, chosen on validation: steps x K x threshold, with reliability.
 
-    python benchmarks/sampler_sweep.py --model models/radarsfd-cpu-s --settings 1x1,4x1,1x4 \\
-        --model models/radarsfd-cpu-s-regressor --settings 1x1 --out docs/results/sampler_sweep.json
+    python benchmarks/sampler_sweep.py --model models/radarsfd-cpu-fast-every-d2x4 --settings 1x1,1x4,2x4 \\
+        --carried-thresholds --out docs/results/reliability_every_d2x4.json
 
 For every (model, steps x K) the validation frames (every ``--every``-th frame of the held-out
 *training* trajectories, never the test split) are densified once through ``FrameProcessor`` (the

@@ -3,8 +3,7 @@
 Usage::
 
     python benchmarks/sim_generalisation.py --out docs/results/sim_generalisation.json \
-        --model cpu-s=models/radarsfd-cpu-s --model control=runs/cpu_sim_control/best \
-        --model sim-mix=runs/cpu_sim_mix/best \
+        --model default=models/radarsfd-cpu-fast-every-d2x4 --model tuned=runs/MY_RUN/best \
         --sim seen=cache/sim_eval_train --sim similar=cache/sim_eval_similar --sim unseen=cache/sim_eval_unseen
 
 Each cell is one run of the real ``radarsfd evaluate`` (in this process): the real rows on the RadarHD
