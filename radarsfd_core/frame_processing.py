@@ -358,7 +358,7 @@ class FrameProcessor:
 
     def _infer(self, model_input: np.ndarray, s: FrameSettings) -> tuple[np.ndarray, np.ndarray, float]:
         """The model call in the configured threads: float32 bev, spread and the time it ended."""
-        if s.torch_threads:
+        if s.torch_threads and self.pipeline.name == "torch":  # ONNX Runtime got its threads at load; no torch there
             import torch
 
             if torch.get_num_threads() != s.torch_threads:

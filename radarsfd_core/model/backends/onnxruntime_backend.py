@@ -5,9 +5,13 @@ eager torch, and it does not collapse when other processes compete for the cores
 
 One step (the default) is one call of ``single_step.onnx``; more steps run ``encode.onnx`` once,
 ``unet_step.onnx`` per step with diffusers' DDIM arithmetic in Python in between, and
-``decode.onnx`` once. Loading reads the scheduler's config only; diffusers' DDIMScheduler (and with it
-diffusers, ~5 CPU s to import) is built on the first multi-step call. x_T comes from :func:`initial_latents` with the same seeded torch generator
-as the torch backend, so both give the same samples for the same seed. Graphs are float32.
+``decode.onnx`` once. Graphs are float32.
+
+No torch, no diffusers: x_T and the DDIM update are numpy replicas (:mod:`.numpy_sampling`) of
+torch's seeded ``randn`` (bit for bit on AVX2 CPUs) and of diffusers' ``DDIMScheduler.step`` (its
+coefficients within one float32 ulp: torch's scalar sqrt is not correctly rounded), so both backends
+give the same samples for the same seed and a robot computer runs the graphs without installing torch.
+A caller's own ``torch.Generator`` (``generator=``) still draws with torch.
 """
 
 from __future__ import annotations
@@ -15,22 +19,27 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.backends import numpy_sampling
 from radarsfd_core.model.backends.base import InferenceBackend
 from radarsfd_core.model.backends.graphs import verify_graphs
 from radarsfd_core.model.pipelines.pipeline_config import (
     LIDAR_SHAPE,
+    RADAR_SHAPE,
     RadarSFDOutput,
-    check_radar_input,
-    initial_latents,
     load_pipeline_config,
     read_scheduler_config,
     resolve_sampling,
     single_step_timestep,
 )
+from radarsfd_core.radar.bev_input import check_radar_bev
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["OnnxRuntimeBackend", "ort_providers"]
 
@@ -101,7 +110,8 @@ class OnnxRuntimeBackend(InferenceBackend):
         self.device = str(device)
         self.config = load_pipeline_config(self.model_dir)
         self.manifest = verify_graphs(self.model_dir, self.config)
-        t_single = single_step_timestep(read_scheduler_config(self.model_dir, self.config))
+        self._scheduler_config = read_scheduler_config(self.model_dir, self.config)
+        t_single = single_step_timestep(self._scheduler_config)
         if t_single != self.manifest.single_step_timestep:
             raise CheckpointError(
                 f"onnx graphs: stale, the single-step graph runs t = {self.manifest.single_step_timestep} but the "
@@ -125,28 +135,31 @@ class OnnxRuntimeBackend(InferenceBackend):
         return self._sessions[name]
 
     @property
-    def scheduler(self) -> Any:
-        """diffusers' DDIMScheduler of the model directory (built on first use: multi-step sampling)."""
+    def scheduler(self) -> numpy_sampling.DDIM:
+        """The model's DDIM schedule in numpy (built on first use: multi-step sampling)."""
         if self._scheduler is None:
-            from radarsfd_core.model.pipelines.radarsfd_pipeline import load_scheduler
-
-            self._scheduler = load_scheduler(self.model_dir, self.config)
+            self._scheduler = numpy_sampling.DDIM(self._scheduler_config)
         return self._scheduler
 
     def _run(self, name: str, **inputs: np.ndarray) -> list[np.ndarray]:
         return self.session(name).run(None, inputs)
 
     def __call__(self, radar_bev: np.ndarray, steps: int | None = None, samples: int | None = None,
-                 seed: int | None = 0, generator: torch.Generator | None = None) -> RadarSFDOutput:
+                 seed: int | None = 0, generator: "torch.Generator | None" = None) -> RadarSFDOutput:
         """Same contract as ``RadarSFDPipeline.__call__`` (without explicit ``latents``)."""
         cfg = self.config
-        steps, k, generator = resolve_sampling(cfg, steps, samples, seed, generator)
-        radar_t, batched = check_radar_input(radar_bev)  # [B,1,256,64] float32
-        radar = radar_t.numpy()
+        steps, k, _ = resolve_sampling(cfg, steps, samples, None, None)  # seed -> numpy draw below, not a torch generator
+        radar, batched = _radar_input(radar_bev)  # [B,1,256,64] float32
         b = radar.shape[0]
-        x_t = initial_latents(cfg, (b * k, 4, *_LATENT_HW), generator, samples=k)  # [B*K,4,32,64]
+        shape = (b * k, 4, *_LATENT_HW)
+        if generator is not None:  # the caller's torch generator: torch draws (the caller has torch)
+            from radarsfd_core.model.pipelines.pipeline_config import initial_latents
+
+            x_t = initial_latents(cfg, shape, generator, samples=k).numpy()
+        else:
+            x_t = numpy_sampling.initial_latents(cfg, shape, seed, samples=k)  # [B*K,4,32,64]
         if steps == 1:
-            noise = np.ascontiguousarray(x_t.numpy().reshape(b, k, 4, *_LATENT_HW))
+            noise = np.ascontiguousarray(x_t.reshape(b, k, 4, *_LATENT_HW))
             mean, spread = self._run("single_step", radar=radar, noise=noise)
         else:
             mean, spread = self._sample(radar, x_t, steps, b, k)
@@ -156,19 +169,28 @@ class OnnxRuntimeBackend(InferenceBackend):
             mean, spread = mean[0], spread[0]
         return RadarSFDOutput(bev=mean, spread=spread)
 
-    def _sample(self, radar: np.ndarray, x: torch.Tensor, steps: int, b: int, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Multi-step DDIM: the U-Net step as a graph, the scheduler maths in Python (as the torch pipeline)."""
+    def _sample(self, radar: np.ndarray, x: np.ndarray, steps: int, b: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Multi-step DDIM: the U-Net step as a graph, the scheduler maths in numpy (as the torch pipeline)."""
         (radar_z,) = self._run("encode", radar=radar)  # [B,4,32,64]
         radar_z = np.repeat(radar_z, k, axis=0)  # [B*K,4,32,64]
         self.scheduler.set_timesteps(steps)
         timesteps = self.scheduler.timesteps
+        x = np.asarray(x, dtype=np.float32)
         for i, t in enumerate(timesteps):
             t_in = np.full((b * k,), int(t), dtype=np.int64)
-            (out,) = self._run("unet_step", radar_z=radar_z, sample=np.ascontiguousarray(x.numpy()), timestep=t_in)
-            step = self.scheduler.step(torch.from_numpy(out), t, x, eta=0.0, return_dict=True)
-            x = step.pred_original_sample if i == len(timesteps) - 1 else step.prev_sample
-        (bev,) = self._run("decode", latent=np.ascontiguousarray(x.numpy(), dtype=np.float32))  # [B*K,1,256,512]
-        bev_t = torch.from_numpy(bev).view(b, k, *LIDAR_SHAPE)
-        mean = bev_t.mean(dim=1)
-        spread = bev_t.std(dim=1, unbiased=False) if k > 1 else torch.zeros_like(mean)
-        return mean.numpy(), spread.numpy()
+            (out,) = self._run("unet_step", radar_z=radar_z, sample=np.ascontiguousarray(x), timestep=t_in)
+            prev, x0 = self.scheduler.step(out, int(t), x)
+            x = x0 if i == len(timesteps) - 1 else prev
+        (bev,) = self._run("decode", latent=np.ascontiguousarray(x, dtype=np.float32))  # [B*K,1,256,512]
+        return numpy_sampling.ensemble_mean_std(np.asarray(bev, dtype=np.float32).reshape(b, k, *LIDAR_SHAPE))
+
+
+def _radar_input(radar_bev: Any) -> tuple[np.ndarray, bool]:
+    """As ``pipeline_config.check_radar_input``, in numpy: uint8 (0..255) or float (0..1) ``(256,64)`` /
+    ``(B,256,64)`` -> ``[B,1,256,64]`` float32 and whether the input was batched (BevFormatError otherwise)."""
+    if hasattr(radar_bev, "detach"):  # a torch tensor: the caller has torch
+        radar_bev = radar_bev.detach().cpu().numpy()
+    arr = check_radar_bev(np.asarray(radar_bev), shape=RADAR_SHAPE, batch=True)
+    batched = arr.ndim == 3
+    x = arr.astype(np.float32) / 255.0 if arr.dtype == np.uint8 else arr.astype(np.float32)
+    return (x if batched else x[None])[:, None], batched

@@ -15,13 +15,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
-import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.radar.bev_input import check_radar_bev
 from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS, RANGE_MAX_M
 
 if TYPE_CHECKING:
+    import torch
+
     from radarsfd_core.postprocess import ConfidenceMap
 
 __all__ = [
@@ -257,6 +258,8 @@ def initial_latents(config: PipelineConfig, shape: tuple[int, ...], generator: t
     """Initial x_T of ``shape`` ``[B*K,4,h,w]``: zeros (regressor, or init_noise zero with one sample
     per frame) or seeded gaussian (ensembles, so their members differ). Every backend draws here,
     so the same seed gives the same x_T whichever backend runs the network."""
+    import torch  # here, not at module level: the ONNX Runtime backend reads this module without torch
+
     if config.mode == "regressor" or (config.init_noise == "zero" and samples == 1):
         return torch.zeros(shape, device=device)
     return torch.randn(shape, generator=generator, device=generator.device if generator else "cpu").to(device)
@@ -273,6 +276,8 @@ def resolve_sampling(config: PipelineConfig, steps: int | None, samples: int | N
     if config.mode == "regressor":
         steps = 1
     if generator is None and seed is not None:
+        import torch  # only the torch pipeline asks for a generator (see initial_latents)
+
         generator = torch.Generator("cpu").manual_seed(int(seed))
     return steps, k, generator
 
@@ -290,6 +295,8 @@ def check_radar_input(radar_bev: np.ndarray | torch.Tensor) -> tuple[torch.Tenso
     Returns the tensor and whether the input was batched. Wrong shape, dtype, NaN/inf or float
     values outside [0, 1] raise BevFormatError.
     """
+    import torch  # the torch pipeline's input check (see initial_latents)
+
     if isinstance(radar_bev, torch.Tensor):
         arr = radar_bev.detach().cpu().numpy()
     else:
