@@ -6,10 +6,19 @@ Elsewhere PyTorch emulates bf16 and autocast is *slower* than fp32 (measured 1.4
 Xeon without AMX), so ``auto`` picks float32 there. The node, ``bag_replay``, ``radarsfd
 evaluate``, the demo and the benchmarks all default to :data:`DEFAULT_PRECISION` and resolve it
 with :func:`resolve_precision`, so they run the same precision on the same machine.
+
+``RADARSFD_PRECISION`` (:data:`PRECISION_ENV`) overrides what ``auto`` picks on this machine:
+``float32`` or ``bfloat16`` (unset, empty or ``auto``: the hardware decides as above). Why: a whole
+run -- a test session, a replay, a node and its children, which inherit the environment -- can then
+check or use the other precision on the same CPU (e.g. ``RADARSFD_PRECISION=float32 make test`` on
+a bf16 machine). It changes only ``auto``: an explicit ``float32`` / ``bfloat16`` argument wins, and
+a ``flags`` argument (deciding for another machine) ignores it. Any other value is a
+:class:`~radarsfd_core.errors.ConfigError` naming the variable, raised where ``auto`` is resolved.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Iterable
 
@@ -19,9 +28,11 @@ __all__ = [
     "DEFAULT_PRECISION",
     "NATIVE_BF16_FLAGS",
     "PRECISIONS",
+    "PRECISION_ENV",
     "auto_precision",
     "cpu_flags",
     "cpu_model_name",
+    "forced_precision",
     "has_native_bf16",
     "resolve_precision",
 ]
@@ -32,7 +43,23 @@ PRECISIONS = ("auto", "float32", "bfloat16")
 DEFAULT_PRECISION = "auto"
 #: /proc/cpuinfo flags that mean bf16 runs in hardware (AMX tiles or AVX-512 BF16 dot products)
 NATIVE_BF16_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})
+#: environment variable that forces what ``auto`` resolves to (module docstring)
+PRECISION_ENV = "RADARSFD_PRECISION"
 _CPUINFO = Path("/proc/cpuinfo")
+
+
+def forced_precision() -> str | None:
+    """``$RADARSFD_PRECISION`` as a concrete precision, or None when it is unset, empty or ``auto``.
+
+    Raises:
+        ConfigError: the variable holds anything else (a typo must not silently mean ``auto``).
+    """
+    value = os.environ.get(PRECISION_ENV, "").strip()
+    if value in ("", "auto"):
+        return None
+    if value not in PRECISIONS:
+        raise ConfigError(f"{PRECISION_ENV}: expected 'float32' or 'bfloat16' (or unset / 'auto'), got {value!r}")
+    return value
 
 
 def _cpuinfo_field(name: str, cpuinfo: str | Path) -> str:
@@ -80,8 +107,13 @@ def _cuda_bf16(device: str) -> bool:
 def auto_precision(device: str = "cpu", flags: Iterable[str] | None = None) -> str:
     """``bfloat16`` where ``device`` computes bf16 natively, else ``float32``.
 
-    ``flags`` replaces the CPU's own flag set (tests, or deciding for another machine).
+    ``flags`` replaces the CPU's own flag set (tests, or deciding for another machine); without it,
+    ``$RADARSFD_PRECISION`` (:func:`forced_precision`) wins over the hardware.
     """
+    if flags is None:
+        forced = forced_precision()
+        if forced is not None:
+            return forced
     if str(device).startswith("cuda"):
         return "bfloat16" if _cuda_bf16(str(device)) else "float32"
     return "bfloat16" if has_native_bf16(cpu_flags() if flags is None else flags) else "float32"

@@ -134,6 +134,24 @@ class Probe:
         self.node.destroy_node()
 
 
+def far_end_that_drops_some(bev: "np.ndarray", near: float, drop: float = 0.1) -> float:
+    """A ramp's far end (its threshold at 10.8 m) that drops about ``drop`` of ``bev``'s points above ``near``.
+
+    Why not a fixed number: the tiny model's values above the threshold lie within bfloat16's step
+    (~0.0005 at 0.1) of it, so a far end that drops some in float32 can drop none in bfloat16. A
+    point of polar row r (range fraction f = r / 255) survives the ramp when
+    (value - near) / f > far - near; that ratio's ``drop`` quantile drops about that share, keeps the rest.
+    """
+    import numpy as np
+
+    frac = np.linspace(0.0, 1.0, bev.shape[0])[:, None]
+    rows = np.broadcast_to(frac, bev.shape)
+    above = (bev > near) & (rows > 0)
+    ratio = (bev[above].astype(np.float64) - near) / rows[above]
+    assert ratio.size > 10 and np.unique(ratio).size > 1, "the frame has too few points to ramp"
+    return round(float(min(near + np.quantile(ratio, drop), 0.999)), 6)  # 6 decimals: as /diagnostics prints it
+
+
 def stamp_key(stamp) -> tuple[int, int]:
     return (int(stamp.sec), int(stamp.nanosec))
 

@@ -15,6 +15,7 @@ from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.bag_writer import NODE_OUTPUT_TOPICS
 from radarsfd_core.io.bags import iter_radar_lidar_pairs
 from radarsfd_ros import bag_replay
+from ros_testing import far_end_that_drops_some
 
 THRESHOLD = 0.1
 SUMMARY_KEYS = {"cd_mean", "cd_median", "mhd_mean", "mhd_median"}
@@ -125,21 +126,27 @@ def test_bag_replay_frame_range_and_errors(sim_bag, tiny_model_dir, tmp_path, ca
         replay_bag(sim_bag, out, FrameProcessor(tiny_model_dir), write_bag=sim_bag, progress=False)
 
 
-def test_bag_replay_threshold_far_replays_a_ramp(sim_bag, tiny_model_dir, tmp_path, capsys):
-    """--threshold-far makes the replay's threshold the ramp FrameProcessor publishes with it."""
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_bag_replay_threshold_far_replays_a_ramp(sim_bag, tiny_model_dir, tmp_path, capsys, precision):
+    """--threshold-far makes the replay's threshold the ramp FrameProcessor publishes with it, at the
+    precision named (--dtype): the far end is taken from that precision's own BEV, so it drops points in each."""
+    cube = next(iter(iter_radar_lidar_pairs(sim_bag))).cube
+    constant = FrameProcessor(tiny_model_dir, point_threshold=THRESHOLD, backend="torch", dtype=precision).process_adc(cube)
+    assert constant.settings.point_threshold_far is None and FrameProcessor(
+        tiny_model_dir, backend="torch", dtype=precision).precision == precision
+    far = far_end_that_drops_some(constant.bev, THRESHOLD)
     out = tmp_path / "replay_ramp"
-    far = THRESHOLD + 0.0005
-    assert bag_replay.main([str(sim_bag), "--out", str(out), "--model", str(tiny_model_dir), "--threshold",
-                            str(THRESHOLD), "--threshold-far", str(far), "--stop", "1", "--grid-frames", "0",
-                            "--torch-threads", "1", "--no-progress"]) == 0
+    assert bag_replay.main([str(sim_bag), "--out", str(out), "--model", str(tiny_model_dir), "--backend", "torch",
+                            "--dtype", precision, "--threshold", str(THRESHOLD), "--threshold-far", str(far), "--stop",
+                            "1", "--grid-frames", "0", "--torch-threads", "1", "--no-progress"]) == 0
+    assert f"backend torch, {precision}," in capsys.readouterr().out  # the replay ran the precision named
     metrics = json.loads((out / "metrics.json").read_text())
     assert (metrics["settings"]["point_threshold"], metrics["settings"]["point_threshold_far"]) == (THRESHOLD, far)
     with open(out / "per_frame.csv") as fh:
         ours = [r for r in csv.DictReader(fh) if r["method"] == "radarsfd"]
-    cube = next(iter(iter_radar_lidar_pairs(sim_bag))).cube
-    ramp = FrameProcessor(tiny_model_dir, point_threshold=THRESHOLD, point_threshold_far=far).process_adc(cube)
-    constant = FrameProcessor(tiny_model_dir, point_threshold=THRESHOLD).process_adc(cube)
+    ramp = FrameProcessor(tiny_model_dir, point_threshold=THRESHOLD, point_threshold_far=far, backend="torch",
+                          dtype=precision).process_adc(cube)
     from radarsfd_core.eval.metrics import polar_to_eval_points
 
     n_ramp, n_constant = (len(polar_to_eval_points(r.polar_uint8)) for r in (ramp, constant))
-    assert len(ours) == 1 and n_ramp < n_constant and int(ours[0]["n_pred"]) == n_ramp
+    assert len(ours) == 1 and 0 < n_ramp < n_constant and int(ours[0]["n_pred"]) == n_ramp

@@ -30,7 +30,10 @@ from radarsfd_core.radar.config import default_radar_config
 from radarsfd_core.sim.point_targets import point_target_cube
 from radarsfd_ros.conversions import image_from_bev, image_from_cube
 from radarsfd_ros.densify_node import BEV_QOS, DIAGNOSTICS_QOS, OCCUPANCY_QOS, POINTS_QOS
-from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, diagnostics_values, node_argv, params, read_cloud, stamp_key
+from ros_testing import (
+    NODE_START_TIMEOUT_S, NodeProcess, Probe, diagnostics_values, far_end_that_drops_some, node_argv, params, read_cloud,
+    stamp_key,
+)
 
 #: the tiny model's BEV lies around 0.05..0.12; this threshold keeps a few thousand points
 THRESHOLD = 0.1
@@ -233,10 +236,16 @@ def test_runtime_parameters_validate_then_apply(node, probe, local, sim_frames):
 def test_point_threshold_far_makes_the_threshold_a_ramp(node, probe, local, sim_frames):
     """The node's point_threshold_far publishes what FrameProcessor's ramp does; < 0 returns to the constant.
 
-    The tiny model's values above THRESHOLD lie just above it, so a far end a little above it drops some."""
-    cube, far = sim_frames[2].cube, THRESHOLD + 0.0005
+    Precision: the node and ``local`` both run this session's ``auto`` (the CPU's, or RADARSFD_PRECISION's),
+    checked below from the node's log. The tiny model's values above THRESHOLD lie within bfloat16's step
+    of it, so the far end is taken from that precision's own BEV (``far_end_that_drops_some``)."""
+    precision = local.precision
+    assert f"backend torch on cpu, {precision}; settings" in node.log(), "the node runs another precision than local"
+    cube = sim_frames[2].cube
+    constant = local.process_adc(cube)
+    far = far_end_that_drops_some(constant.bev, THRESHOLD)
     ramp = FrameProcessor(local.pipeline, point_threshold=THRESHOLD, point_threshold_far=far, samples=SAMPLES).process_adc(cube)
-    assert 0 < len(ramp.points) < len(local.process_adc(cube).points)  # the ramp drops some far points here
+    assert 0 < len(ramp.points) < len(constant.points), precision  # the ramp drops some far points here
     assert all(r.successful for r in set_params(probe, point_threshold_far=far))
     try:
         msg = image_from_cube(cube, fresh_header("radar_link"))
