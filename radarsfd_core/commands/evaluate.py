@@ -77,7 +77,7 @@ def build_methods(args: argparse.Namespace) -> dict[str, Method]:
                                    torch_threads=args.threads or None)
         # the thresholded image the node publishes, one model call per batch
         methods["radarsfd"] = BatchPredictor(
-            lambda pairs, radars: [r.polar_uint8 for r in processor.densify_bev_batch(radars)])
+            lambda pairs, radars: [r.polar_uint8 for r in processor.densify_bev_batch(radars)], processor=processor)
     return methods
 
 
@@ -102,7 +102,10 @@ def run(args: argparse.Namespace) -> int:
     for key in ("steps", "samples"):
         if getattr(args, key) is not None:
             settings[key] = getattr(args, key)
-    write_evaluation_outputs(args.out, result, extra={"settings": settings}, title=title)
+    from radarsfd_core.run_conditions import run_conditions
+
+    conditions = run_conditions(getattr(methods.get("radarsfd"), "processor", None))
+    write_evaluation_outputs(args.out, result, extra={"settings": settings}, title=title, conditions=conditions)
     print(format_table(result.summary, len(result.frames)))
     print(f"wrote {args.out / 'metrics.json'}")
     return 0

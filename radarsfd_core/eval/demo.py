@@ -196,9 +196,12 @@ def run_real_sample(
     scores = score_real_sample(processor, sample_root, every=every, progress=progress)
     latency = latency_summary(scores.timings)
     backend, precision = _backend_and_precision(processor)
+    from radarsfd_core.run_conditions import run_conditions
+
+    conditions = run_conditions(processor)
     all_frames_path = write_evaluation_outputs(
         out / "all_frames", scores.all_frames, extra={"sample": SAMPLE_RULE},
-        title=f"RadarHD sample, all {len(scores.all_frames.frames)} frames")
+        title=f"RadarHD sample, all {len(scores.all_frames.frames)} frames", conditions=conditions)
     extra: dict[str, Any] = {
         "sample": SAMPLE_RULE,
         "frames_note": "the sample frames with a RadarHD prediction; every method on the same frames",
@@ -211,7 +214,8 @@ def run_real_sample(
     }
     metrics_path = write_evaluation_outputs(
         out, scores.radarhd_frames, extra=extra,
-        title=f"RadarHD sample, {len(scores.radarhd_frames.frames)} frames with a RadarHD prediction")
+        title=f"RadarHD sample, {len(scores.radarhd_frames.frames)} frames with a RadarHD prediction",
+        conditions=conditions)
     frames_path = plot_frame_grid(scores.grid_images, out / "frames.png", columns=_GRID_COLUMNS)
     return RealSampleResult(scores, latency, metrics_path, all_frames_path, frames_path)
 

@@ -26,7 +26,7 @@ import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, NamedTuple, Sequence, Union
+from typing import Any, Callable, Iterable, Mapping, NamedTuple, Sequence, Union
 
 import numpy as np
 from PIL import Image
@@ -71,6 +71,8 @@ class BatchPredictor(NamedTuple):
     """
 
     predict: Callable[[Sequence[Frame], np.ndarray], Sequence[np.ndarray]]
+    #: the FrameProcessor behind ``predict``, where one is (its run conditions go into metrics.json)
+    processor: Any = None
 
 
 Method = Union[Predictor, BatchPredictor]
@@ -301,13 +303,21 @@ def write_evaluation_outputs(
     result: EvaluationResult,
     extra: Mapping[str, object] | None = None,
     title: str = "",
+    conditions: Mapping[str, object] | None = None,
 ) -> Path:
-    """Write metrics.json, per_frame.csv and cdf.png; returns the metrics.json path."""
+    """Write metrics.json, per_frame.csv and cdf.png; returns the metrics.json path.
+
+    ``conditions``: the :func:`radarsfd_core.run_conditions.run_conditions` record of the run, stored
+    under ``run_conditions`` (every writer of a metrics.json passes it)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     metrics = {"frames": len(result.frames), "methods": result.summary}
     if extra:
         metrics.update(extra)
+    if conditions is not None:
+        from radarsfd_core.run_conditions import RUN_CONDITIONS_KEY
+
+        metrics[RUN_CONDITIONS_KEY] = dict(conditions)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     with open(out / "per_frame.csv", "w", newline="") as fh:
         writer = csv.writer(fh)

@@ -197,7 +197,10 @@ def replay_bag(
         "latency_warmup_frames": min(WARMUP_FRAMES, len(timings) - 1),
         "frames_skipped": skipped,
     }
-    metrics_path = write_evaluation_outputs(out, evaluation, extra=extra, title=f"replay {bag.name}")
+    from radarsfd_core.run_conditions import run_conditions
+
+    metrics_path = write_evaluation_outputs(out, evaluation, extra=extra, title=f"replay {bag.name}",
+                                            conditions=run_conditions(processor))
     picks = np.unique(np.linspace(0, len(kept_images) - 1, min(grid_frames, len(kept_images))).round().astype(int))
     frames_path = plot_frame_grid([(f"frame {kept_images[i][0]}", kept_images[i][1]) for i in picks], out / "frames.png") \
         if grid_frames > 0 else None

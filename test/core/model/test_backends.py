@@ -294,7 +294,7 @@ def test_onnxruntime_backend_starts_without_diffusers():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=300)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split("\n")[:2] == ["one step False", "two steps True"]
+    assert out.stdout.split("\n")[:2] == ["one step False", "two steps False"]  # multi-step DDIM is numpy now (numpy_sampling)
 
 
 def test_frame_processor_backend_argument(real_frames):
