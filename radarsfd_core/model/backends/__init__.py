@@ -9,12 +9,15 @@
   ONE :class:`BackendFallbackWarning` naming why. An explicit ``bfloat16`` precision also selects
   torch (the graphs are float32); the ``auto`` precision resolves to float32 for the graphs.
 
-Backend modules import torch / onnxruntime, so they are imported here only when a backend loads.
+Backend modules import torch / onnxruntime, so they are imported here only when a backend loads;
+the ONNX Runtime one needs no torch at all (a slim install, docs/install.md). Without torch, a model
+whose graphs are missing is one ConfigError naming the fix, not an ImportError.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import warnings
 from pathlib import Path
 
@@ -82,7 +85,15 @@ def load_backend(model_dir: str | Path, backend: str = "auto", device: str = "cp
             if backend == "onnxruntime":
                 raise
             reason = str(err)
-            warnings.warn(f"backend auto: using torch, not onnxruntime: {reason}", BackendFallbackWarning, stacklevel=2)
+            if importlib.util.find_spec("torch") is not None:  # without torch the error below says it all
+                warnings.warn(f"backend auto: using torch, not onnxruntime: {reason}", BackendFallbackWarning, stacklevel=2)
+    if importlib.util.find_spec("torch") is None:  # a slim install (requirements-inference.txt): say the fix
+        why = f"the ONNX graphs are not usable ({reason}); " if reason else ""
+        raise ConfigError(
+            f"backend {backend!r} needs torch, which is not installed: {why}export the graphs on a machine with torch "
+            f"(`radarsfd export {model_dir}`) and copy the model directory here, or install torch "
+            f"(docs/install.md, `make install`)"
+        )
     from radarsfd_core.model.backends.torch_backend import TorchBackend
 
     return TorchBackend.from_dir(model_dir, device=device, precision=resolved, fallback_reason=reason)
