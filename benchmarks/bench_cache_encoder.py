@@ -1,14 +1,16 @@
 """How fast does a latent cache build, with the frozen encoder in torch or in ONNX Runtime?
 
     .venv/bin/python benchmarks/bench_cache_encoder.py --out docs/results/bench_cache_encoder.json \
-        [--config config/train_cpu_lite_latent_only_every.yaml] [--pairs 256] [--threads 2]
+        [--config recipes/default/09_unet_every.yaml] [--autoencoder DIR] [--pairs 256] [--threads 2]
 
 The config's training pairs (its autoencoder, alignment and lidar target), the first ``--pairs`` of
 them, are encoded into fresh caches in a temporary folder, twice with ``latent_cache.encoder:
 torch`` and twice with ``onnxruntime`` (in the order torch, onnxruntime, onnxruntime, torch).
 Written: each build's seconds, pairs a second from each encoder's mean (the ONNX export and its
 check included), the speed-up, and the largest gap between the two encoders' float16 latents.
-No cache outside the temporary folder is read or written.
+No cache outside the temporary folder is read or written. ``--autoencoder DIR`` replaces the
+config's ``autoencoder.path`` (stage 1's run, ``runs/ae_cpu/best``): the shipped model's ``vae/`` is
+the same autoencoder, so ``--autoencoder models/radarsfd-cpu-fast-every-d2x4/vae`` needs no training run.
 """
 
 from __future__ import annotations
@@ -31,13 +33,16 @@ from radarsfd_core.training.train_denoiser import build_components
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--config", type=Path, default=Path("config/train_cpu_lite_latent_only_every.yaml"))
+    ap.add_argument("--config", type=Path, default=Path("recipes/default/09_unet_every.yaml"))
+    ap.add_argument("--autoencoder", default=None, help="autoencoder directory instead of the config's autoencoder.path")
     ap.add_argument("--pairs", type=int, default=256, help="training pairs to encode with each encoder")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     cfg = load_config(args.config, DENOISER_DEFAULTS)
+    if args.autoencoder:
+        cfg["autoencoder"]["path"] = args.autoencoder
     train, _ = make_sources(cfg["data"])
     pairs = train.subset(list(range(min(args.pairs, len(train)))))
     vae = build_components(cfg)["vae"].eval()

@@ -1,6 +1,7 @@
 """Score model directories on a training config's validation frames, as the trainer's validation does.
 
-    python benchmarks/validate_checkpoint.py --config config/train_cpu_v2.yaml models/radarsfd-cpu-s runs/cpu_v2/best
+    python benchmarks/validate_checkpoint.py --config recipes/default/10_distill_2x4.yaml \\
+        models/radarsfd-cpu-fast-every-d2x4 runs/lite_distill_C_2x4/best
 
 Uses the config's ``data`` section (validation trajectories, ``val_every``, ``max_val_frames``) and
 :func:`radarsfd_core.training.validation.validate` (1 step, K = 1, float32), so a shipped model and a
@@ -28,7 +29,8 @@ from radarsfd_core.training.validation import validate
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", nargs="+", help="pipeline directories")
-    parser.add_argument("--config", default="config/train_cpu_v2.yaml", help="training config whose validation frames to use")
+    parser.add_argument("--config", default="recipes/default/02_denoiser.yaml",
+                        help="training config whose validation frames to use (every stage after the autoencoder validates on the same 200)")
     parser.add_argument("--thresholds", default="0.002,0.005,0.01,0.05")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=None, help="JSON file for the scores")

@@ -1,5 +1,6 @@
-# Tiny, seconds-long denoiser run on a few RadarHD pairs (tests, smoke checks). Inherits the CPU default.
-base: train_cpu_default.yaml
+# Tiny, seconds-long denoiser run on a few RadarHD pairs (tests, smoke checks): the default recipe's
+# denoiser stage with a random tiny autoencoder and U-Net.
+base: default/02_denoiser.yaml
 run_dir: runs/debug
 data:
   max_train_pairs: 16

@@ -1,5 +1,5 @@
 # Seconds-long smoke run of train-autoencoder (tests).
-base: train_autoencoder_cpu.yaml
+base: default/01_autoencoder.yaml
 run_dir: runs/ae_debug
 data:
   max_train_pairs: 16

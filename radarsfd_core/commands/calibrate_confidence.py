@@ -1,7 +1,7 @@
 """``radarsfd calibrate-confidence --model DIR [--samples K] [--write]``: point confidence as a probability.
 
-    radarsfd calibrate-confidence --model models/radarsfd-cpu-s --write
-    radarsfd calibrate-confidence --model models/radarsfd-cpu-s --samples 4 --write
+    radarsfd calibrate-confidence --model models/NEW --write
+    radarsfd calibrate-confidence --model models/NEW --samples 4 --write
     radarsfd calibrate-confidence --model M --range-bands 10 --write   # one map per 1.08 m range band
 
 Argparse over :func:`radarsfd_core.eval.confidence_calibration.calibrate_confidence` (validation split only).

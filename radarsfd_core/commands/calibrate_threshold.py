@@ -1,7 +1,7 @@
 """``radarsfd calibrate-threshold --model DIR [--write]``: the point threshold, chosen on validation.
 
-    radarsfd calibrate-threshold --model models/radarsfd-cpu-s --every 10 --write
-    radarsfd calibrate-threshold --model models/radarsfd-cpu-s --samples 4 --write   # K = 4's own threshold
+    radarsfd calibrate-threshold --model models/NEW --every 10 --write
+    radarsfd calibrate-threshold --model models/NEW --samples 4 --write   # K = 4's own threshold
     radarsfd calibrate-threshold --model M --criterion cd+mhd --far-thresholds 0.5,0.7,0.9 --write  # + ramps
 
 Argparse over :func:`radarsfd_core.eval.threshold_calibration.calibrate_point_threshold`.

@@ -1,12 +1,11 @@
 """``radarsfd distill-targets``: the teacher's masks a distilled single step learns from.
 
-    radarsfd distill-targets --teacher models/radarsfd-cpu-s --samples 4 \\
-        --config config/train_cpu_distill_k4.yaml --out cache/teacher_k4
+    radarsfd distill-targets --teacher runs/cand20_C_s20000 --steps 2 --samples 4 \\
+        --config recipes/default/10_distill_2x4.yaml --out cache/teacher_C_2x4
 
 Writes one mask per training pair of the config (``data`` section, before mirroring and without
 ``data.teacher_targets``) with the teacher's ``--steps`` x ``--samples`` setting and its validated
-threshold for that setting (``--target mean_bev``: the soft mean BEV before the threshold); resumes an
-interrupted run. Argparse over
+threshold for that setting (and its ramp); resumes an interrupted run. Argparse over
 :func:`radarsfd_core.training.distill_targets.write_teacher_targets`.
 """
 
@@ -23,11 +22,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for the masks (the config's data.teacher_targets)")
     parser.add_argument("--steps", type=int, default=1, help="teacher sampling steps")
     parser.add_argument("--samples", type=int, default=4, help="teacher ensemble size K")
-    from radarsfd_core.training.distill_targets import TARGET_KINDS
-
-    parser.add_argument("--target", default="mask", choices=TARGET_KINDS,
-                        help="mask: the published point mask; mean_bev: the soft K-sample mean BEV "
-                             "(keeps the teacher's graded certainty; train with data.lidar_target: intensity)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=None,
                         help="the teacher's intra-op threads (default: the engine's; 1 beside a training run)")
@@ -44,6 +38,6 @@ def run(args: argparse.Namespace) -> int:
     train, _ = make_sources(data_cfg)
     manifest = write_teacher_targets(args.teacher, train, args.out, steps=args.steps, samples=args.samples,
                                      seed=args.seed, backend=args.backend, progress=not args.no_progress,
-                                     target=args.target, threads=args.threads)
+                                     threads=args.threads)
     print(json.dumps({k: v for k, v in manifest.items() if k != "teacher_sha256"}, indent=1))
     return 0

@@ -1,7 +1,7 @@
 """``radarsfd distill-unet``: distil a smaller denoiser U-Net against a model's frozen U-Net.
 
-    radarsfd distill-unet --config config/distill_unet_cpu_lite.yaml [--resume]   # -> RUN_DIR/best
-    radarsfd distill-unet --config config/distill_unet_cpu_lite.yaml --assemble models/NEW [--threshold T]
+    radarsfd distill-unet --config recipes/default/05_unet_lite.yaml [--resume]   # -> RUN_DIR/best
+    radarsfd distill-unet --config recipes/default/05_unet_lite.yaml --assemble models/NEW [--threshold T]
 
 The teacher (``teacher.path``) stays frozen: its U-Net's x0 prediction on the sampler's inputs is
 the target. ``--assemble DIR`` writes a model directory from the teacher and ``RUN_DIR/best`` (the

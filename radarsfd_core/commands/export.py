@@ -2,7 +2,7 @@
 
 Example::
 
-    radarsfd export models/radarsfd-cpu-s
+    radarsfd export models/radarsfd-cpu-fast-every-d2x4
 
 Run it again after retraining or editing weights: loading compares the weights' sha256 with the
 one recorded here and refuses stale graphs (docs/inference.md).

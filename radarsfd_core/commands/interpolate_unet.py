@@ -1,6 +1,6 @@
 """``radarsfd interpolate-unet``: a model whose U-Net lies between two U-Nets of one fine-tuning path.
 
-    radarsfd interpolate-unet models/radarsfd-cpu-fast runs/radarsfd-cpu-fast-x4 --alpha 0.5 --out models/NEW
+    radarsfd interpolate-unet runs/radarsfd-cpu-fast runs/lite_latent_only_every/best --alpha 0.5 --out models/NEW
 
 ``NEW`` = the base model's parts with the U-Net ``(1 - alpha) * base + alpha * finetuned``
 (weight-space interpolation, WiSE-FT), at the base's point threshold, with its ONNX graphs

@@ -1,10 +1,10 @@
 """``radarsfd train``: train the latent diffusion denoiser from a YAML config.
 
-    radarsfd train --config config/train_cpu_default.yaml            # builds the latent cache first
-    radarsfd train --config config/train_cpu_default.yaml --resume   # continue from the last checkpoint
-    radarsfd train --config config/train_cpu_default.yaml --build-cache-only
-    radarsfd train --config config/train_cpu_default.yaml --assemble models/NEW --parts-from models/radarsfd-cpu-s-fastenc
-    torchrun --nproc_per_node 4 -m radarsfd_core.cli train --config config/train_paper_recipe.yaml
+    radarsfd train --config recipes/default/02_denoiser.yaml            # builds the latent cache first
+    radarsfd train --config recipes/default/02_denoiser.yaml --resume   # continue from the last checkpoint
+    radarsfd train --config recipes/default/02_denoiser.yaml --build-cache-only
+    radarsfd train --config recipes/default/10_distill_2x4.yaml --assemble models/NEW --parts-from runs/cand20_C_s20000
+    torchrun --nproc_per_node 4 -m radarsfd_core.cli train --config recipes/paper/paper.yaml
 
 SIGTERM / SIGINT (Ctrl-C) write a checkpoint and exit 0; ``training.max_minutes`` stops on a
 wall-time budget. ``--build-cache-only`` runs to the end of the build unless ``--max-minutes`` is

@@ -1,6 +1,6 @@
 """``radarsfd train-autoencoder``: train the BEV autoencoder (TAESD family) from a YAML config.
 
-    radarsfd train-autoencoder --config config/train_autoencoder_cpu.yaml [--resume]
+    radarsfd train-autoencoder --config recipes/default/01_autoencoder.yaml [--resume]
 
 The best autoencoder by validation lidar-reconstruction CD is ``RUN_DIR/best/`` (diffusers dir);
 it is frozen afterwards and named by the denoiser config's ``autoencoder.path``.

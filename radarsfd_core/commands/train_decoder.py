@@ -1,9 +1,9 @@
 """``radarsfd train-decoder``: distil a cheaper decoder against a model's frozen latent.
 
-    radarsfd train-decoder --config config/train_decoder_cpu.yaml [--resume]      # -> RUN_DIR/best
-    radarsfd train-decoder --config config/train_decoder_cpu.yaml --build-cache-only
-    radarsfd train-decoder --config config/train_decoder_cpu.yaml --assemble models/NEW [--threshold T]
-    radarsfd train-decoder --config CONFIG --assemble models/NEW --parts-from models/radarsfd-cpu-lite
+    radarsfd train-decoder --config recipes/default/03_decoder.yaml [--resume]      # -> RUN_DIR/best
+    radarsfd train-decoder --config recipes/default/03_decoder.yaml --build-cache-only
+    radarsfd train-decoder --config recipes/default/03_decoder.yaml --assemble models/NEW [--threshold T]
+    radarsfd train-decoder --config recipes/default/08_decoder_x4_w2b.yaml --assemble models/NEW --parts-from runs/radarsfd-cpu-lite
 
 The teacher (``teacher.path``) stays frozen: its encoder and U-Net define the latents, its decoder
 is the target. ``--assemble DIR`` writes a model directory from the teacher and ``RUN_DIR/best``

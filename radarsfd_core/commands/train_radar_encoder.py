@@ -1,7 +1,7 @@
 """``radarsfd train-radar-encoder``: distil a cheaper radar encoder against a model's frozen vae encoder.
 
-    radarsfd train-radar-encoder --config config/train_radar_encoder_cpu.yaml [--resume]   # -> RUN_DIR/best
-    radarsfd train-radar-encoder --config config/train_radar_encoder_cpu.yaml --assemble models/NEW [--threshold T]
+    radarsfd train-radar-encoder --config recipes/default/04_radar_encoder.yaml [--resume]   # -> RUN_DIR/best
+    radarsfd train-radar-encoder --config recipes/default/04_radar_encoder.yaml --assemble models/NEW [--threshold T]
 
 The teacher (``teacher.path``) stays frozen: its vae encoder's radar latent and its U-Net's
 single-step output on it are the targets. ``--assemble DIR`` writes a model directory from the

@@ -13,6 +13,7 @@ from typing import Any
 
 import yaml
 
+from radarsfd_core.defaults import DEFAULT_MODEL_NAME
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.model.schedulers import DEFAULT_SCHEDULE
 
@@ -34,6 +35,10 @@ _COMMON_DATA = dict(
     sim_fraction=0.2,  # share of the training pairs that are simulated when sim_pairs is set (0 < f < 1)
     lidar_target="binary",  # binary: pixel > 0 -> 1.0; intensity: pixel / 255
 )
+
+# the teacher a distillation config gets when it names none: the shipped default, the model a user has
+# (every recipe under recipes/ names its own teacher, the previous stage's output)
+_DEFAULT_TEACHER = f"models/{DEFAULT_MODEL_NAME}"
 
 _COMMON_TRAINING = dict(
     batch_size=8,
@@ -104,7 +109,7 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
     run_dir="runs/decoder",
     seed=0,
     data=dict(_COMMON_DATA),
-    teacher=dict(path="models/radarsfd-cpu-s"),  # pipeline dir: its vae decoder is distilled, vae + U-Net stay frozen
+    teacher=dict(path=_DEFAULT_TEACHER),  # pipeline dir: its vae decoder is distilled, vae + U-Net stay frozen
     decoder_latents=dict(dir="cache/decoder_latents", batch_size=8),
     # init: fold (the teacher's decoder, its full-resolution stage folded) | levels (its levels, head random)
     # | pretrained (a trained student of the same preset, pretrained_path: a decoder dir) | random
@@ -113,13 +118,7 @@ DECODER_DEFAULTS: dict[str, Any] = dict(
                   lidar_latent_weight=1.0, predicted_latent_weight=1.0, lidar_target_weight=0.0,
                   # the teacher's occupied pixels (output > occupied_level) count occupied_weight times in
                   # the distillation L1; 1 = plain L1 (train_decoder.weighted_l1 says why)
-                  occupied_weight=1.0, occupied_level=0.05,
-                  # the decoder adapted to the single step: its output on the U-Net's one-step latents
-                  # against the lidar target (train_decoder.weighted_mse), the lidar's occupied pixels
-                  # counting target_occupied_weight times
-                  predicted_target_weight=0.0, target_occupied_weight=1.0,
-                  # and what it draws there charged by its distance to the lidar, clipped at distance_clip_m
-                  predicted_distance_weight=0.0, distance_clip_m=0.5),
+                  occupied_weight=1.0, occupied_level=0.05),
     validation=dict(thresholds=[0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1], batch_size=8, criterion="cd"),
 )
 
@@ -128,7 +127,7 @@ RADAR_ENCODER_DEFAULTS: dict[str, Any] = dict(
     run_dir="runs/radar_encoder",
     seed=0,
     data=dict(_COMMON_DATA),
-    teacher=dict(path="models/radarsfd-cpu-s-fastdec"),  # pipeline dir: its vae encoder is distilled, the rest stays frozen
+    teacher=dict(path=_DEFAULT_TEACHER),  # pipeline dir: its vae encoder is distilled, the rest stays frozen
     # init: levels (the teacher encoder's levels after the first, stem random) | random
     model=dict(preset="unshuffle2_lite", init="levels", overrides={}),
     training=dict(_COMMON_TRAINING, batch_size=16, lr=3e-4, warmup_steps=100, ema_decay=0.0, autocast="none",
@@ -140,7 +139,7 @@ UNET_DISTILL_DEFAULTS: dict[str, Any] = dict(
     run_dir="runs/unet_distill",
     seed=0,
     data=dict(_COMMON_DATA),
-    teacher=dict(path="models/radarsfd-cpu-s-fastenc"),  # pipeline dir: its U-Net is distilled, the rest stays frozen
+    teacher=dict(path=_DEFAULT_TEACHER),  # pipeline dir: its U-Net is distilled, the rest stays frozen
     model=dict(preset="cpu_lite", overrides={}, init="random", pretrained_path=None),  # the student; init random | pretrained
     training=dict(_COMMON_TRAINING, batch_size=16, lr=5e-4, warmup_steps=100, ema_decay=0.995, autocast="none",
                   one_step_fraction=0.5, noisy_timesteps=[999, 749, 499, 249]),
@@ -190,7 +189,7 @@ def load_config(path: str | Path, defaults: dict[str, Any]) -> dict[str, Any]:
 
 def config_reference(path: str | Path | None) -> str | None:
     """How a model records its training config: relative to the working directory (the repository
-    root: ``config/train_cpu_default.yaml``) when under it, else the file name only, never a
+    root: ``recipes/default/02_denoiser.yaml``) when under it, else the file name only, never a
     machine's absolute path."""
     if not path:
         return None

@@ -137,7 +137,7 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
     train = train.subset(_evenly(len(train), data_cfg.get("max_train_pairs")))
     val = val.subset(_evenly(len(val), data_cfg.get("max_val_frames")))
     if data_cfg.get("teacher_targets"):
-        train = with_teacher_targets(train, Path(data_cfg["teacher_targets"]), data_cfg.get("lidar_target", "binary"))
+        train = with_teacher_targets(train, Path(data_cfg["teacher_targets"]))
     if data_cfg.get("sim_pairs"):
         train = with_sim_pairs(train, Path(data_cfg["sim_pairs"]), data_cfg.get("sim_fraction", 0.2))
     if data_cfg.get("mirror"):
@@ -147,15 +147,15 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
     return train, val
 
 
-def with_teacher_targets(source: PairSource, folder: Path, lidar_target: str = "binary") -> PairSource:
-    """``source`` with each pair's lidar replaced by the teacher's mask (or mean BEV) in ``folder``
+def with_teacher_targets(source: PairSource, folder: Path) -> PairSource:
+    """``source`` with each pair's lidar replaced by the teacher's mask in ``folder``
     (:mod:`radarsfd_core.training.distill_targets`); the names gain the teacher's digest, so a latent
     cache of the real lidar is never reused for them."""
     from radarsfd_core.training.distill_targets import TEACHER_MANIFEST, check_teacher_targets
 
     if source.kind != "radarhd":
         raise ConfigError("data.teacher_targets: supported for data.source 'radarhd' only")
-    check_teacher_targets(folder, source, lidar_target)
+    check_teacher_targets(folder, source)
     digest = hashlib.sha256((folder / TEACHER_MANIFEST).read_bytes()).hexdigest()[:12]
     refs = [ref._replace(name=f"{ref.name}@teacher-{digest}", lidar=str(folder / f"{ref.name}.png"))
             for ref in source.refs]

@@ -9,16 +9,6 @@ that matter (:mod:`.decoder_latents`, computed once):
 
     L = w_lidar * L1(S(c(lidar_z)), T(c(lidar_z))) + w_pred * L1(S(c(pred_z)), T(c(pred_z)))
         [+ w_target * L1(S(c(lidar_z)), lidar target crop)]
-        [+ w_pred_target * MSE_occ(S(c(pred_z)), lidar target crop)]
-        [+ w_distance * mean(max(S(c(pred_z)), 0) * min(d, d_clip) / d_clip)]
-
-The last term adapts the decoder to what the single step hands it: the U-Net's one-step latent is
-not a clean lidar latent, and the autoencoder's decoder, trained on clean ones, draws it as thick
-walls. Against the lidar itself, a squared error makes the output the lidar's occupancy probability
-given that latent, which the point threshold then cuts (:func:`weighted_mse`). The distance term
-charges what the decoder draws by how far it lies from the lidar (``d``: the protocol's distance
-from each pixel to the nearest lidar point, :func:`~radarsfd_core.eval.metrics.lidar_distance_map`),
-so a return a few pixels off the wall costs more than one on it, which no per-pixel error can say.
 
 with ``c`` a random ``latent_crop`` window (the same for student S and teacher T, both fully
 convolutional) and T the teacher's decoder run on that crop. Validation decodes the teacher U-Net's
@@ -40,7 +30,6 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from radarsfd_core.errors import ConfigError, DatasetError
-from radarsfd_core.eval.metrics import lidar_distance_map
 from radarsfd_core.model.models.conditioning import decode_latent
 from radarsfd_core.model.models.pixel_shuffle_decoder import (
     DECODER_PRESETS, PixelShuffleDecoder, build_decoder, check_decoder_fits,
@@ -54,19 +43,16 @@ from radarsfd_core.training.distillation import ComponentDistiller, load_pretrai
 from radarsfd_core.training.validation import ValResult, score_thresholds
 
 __all__ = ["DecoderTrainer", "DistillationLatents", "assemble_from_run", "assemble_model_dir", "train_decoder",
-           "weighted_l1", "weighted_mse"]
+           "weighted_l1"]
 
 
 class DistillationLatents(Dataset):
-    """Both cached latents of a pair (+ the lidar target image when a target loss needs it, + the
-    lidar's distance map when the distance term needs it)."""
+    """Both cached latents of a pair (+ the lidar target image when the target loss needs it)."""
 
-    def __init__(self, latents: DecoderLatents, source: PairSource, lidar_target: str, need_images: bool,
-                 need_distances: bool = False):
+    def __init__(self, latents: DecoderLatents, source: PairSource, lidar_target: str, need_images: bool):
         if len(latents["pred_z"]) != len(source):
             raise DatasetError(f"decoder latents: {len(latents['pred_z'])} latents for {len(source)} pairs")
         self.latents, self.source, self.lidar_target, self.need_images = latents, source, lidar_target, need_images
-        self.need_distances = need_distances
 
     def __len__(self) -> int:
         return len(self.source)
@@ -74,12 +60,8 @@ class DistillationLatents(Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         item = {kind: torch.from_numpy(np.asarray(self.latents[kind][i], dtype=np.float32)) for kind in ("lidar_z", "pred_z")}
         item["index"] = torch.tensor(i)
-        if self.need_images or self.need_distances:
-            lidar = self.source.load(i)[1]
-            if self.need_images:
-                item["lidar"] = torch.from_numpy(lidar_to_target(lidar, self.lidar_target))[None]
-            if self.need_distances:
-                item["lidar_distance"] = torch.from_numpy(lidar_distance_map(lidar))[None]
+        if self.need_images:
+            item["lidar"] = torch.from_numpy(lidar_to_target(self.source.load(i)[1], self.lidar_target))[None]
         return item
 
 
@@ -107,19 +89,6 @@ def weighted_l1(out: torch.Tensor, target: torch.Tensor, occupied_weight: float 
     return (weight * diff).sum() / weight.sum()
 
 
-def weighted_mse(out: torch.Tensor, target: torch.Tensor, occupied_weight: float = 1.0) -> torch.Tensor:
-    """Mean (out - target)^2 against a binary target, its occupied pixels (> 0.5) weighted
-    ``occupied_weight`` times. Why a squared error: per pixel it is least where the output is the
-    (weighted) probability that the lidar is there, w p / (w p + 1 - p), so a decoder trained with it
-    on the U-Net's latents publishes how sure it is of a wall rather than an all-or-nothing mask."""
-    check_occupied_weight(occupied_weight, "training.target_occupied_weight")
-    sq = (out.float() - target.float()) ** 2
-    if occupied_weight == 1.0:
-        return sq.mean()
-    weight = 1.0 + (occupied_weight - 1.0) * (target > 0.5).to(sq.dtype)
-    return (weight * sq).sum() / weight.sum()
-
-
 def latent_crop(gen: torch.Generator, hw: tuple[int, int], crop: list[int] | None) -> tuple[slice, slice]:
     """A random ``crop`` window ``[h, w]`` of a latent of size ``hw`` (None: the whole latent)."""
     if not crop:
@@ -136,15 +105,12 @@ class DecoderTrainer(ComponentDistiller):
     defaults = DECODER_DEFAULTS
     component = "decoder"
     progress_label = "decoder"
-    progress_fields = ("loss", "l1_lidar", "l1_pred", "mse_pred_target", "distance_pred")
+    progress_fields = ("loss", "l1_lidar", "l1_pred")
 
     def __init__(self, config_path: str | Path, resume: bool = False, progress: bool = True,
                  overrides: dict[str, Any] | None = None, build_cache_only: bool = False):
         super().__init__(config_path, resume, progress, overrides)
-        for key in ("occupied_weight", "target_occupied_weight"):  # at start, not after the latents are built
-            check_occupied_weight(float(self.settings[key]), f"training.{key}")
-        if float(self.settings["distance_clip_m"]) <= 0:
-            raise ConfigError(f"training.distance_clip_m must be > 0 (metres), got {self.settings['distance_clip_m']}")
+        check_occupied_weight(float(self.settings["occupied_weight"]))  # at start, not after the latents are built
         self.build_cache_only = build_cache_only
         self.val_gts = None
 
@@ -168,9 +134,8 @@ class DecoderTrainer(ComponentDistiller):
         return True
 
     def build_dataset(self) -> Dataset:
-        need = float(self.settings["lidar_target_weight"]) > 0 or float(self.settings["predicted_target_weight"]) > 0
-        return DistillationLatents(self.train_latents, self.train_pairs, self.config["data"]["lidar_target"], need,
-                                   float(self.settings["predicted_distance_weight"]) > 0)
+        return DistillationLatents(self.train_latents, self.train_pairs, self.config["data"]["lidar_target"],
+                                   float(self.settings["lidar_target_weight"]) > 0)
 
     # -- model ---------------------------------------------------------------------------------
     def build_model(self) -> tuple[dict[str, nn.Module], nn.Module]:
@@ -200,17 +165,13 @@ class DecoderTrainer(ComponentDistiller):
         terms: dict[str, float] = {}
         loss = torch.zeros((), device=self.device)
         student: dict[str, torch.Tensor] = {}
-        pred_target_weight = float(s["predicted_target_weight"])
-        distance_weight = float(s["predicted_distance_weight"])
         for kind, weight_key, name in (("lidar_z", "lidar_latent_weight", "l1_lidar"),
                                        ("pred_z", "predicted_latent_weight", "l1_pred")):
             weight = float(s[weight_key])
-            lidar_terms = kind == "pred_z" and (pred_target_weight > 0 or distance_weight > 0)
-            if weight > 0 or lidar_terms:
-                z = batch[kind][:, :, rows, cols].to(self.device).contiguous(memory_format=self.memory_format)
-                student[kind] = decode_latent(self.teacher.vae, z, self.model)
             if weight <= 0:
                 continue
+            z = batch[kind][:, :, rows, cols].to(self.device).contiguous(memory_format=self.memory_format)
+            student[kind] = decode_latent(self.teacher.vae, z, self.model)
             with torch.no_grad():
                 target = decode_latent(self.teacher.vae, z)  # the teacher's own decoder, on the same crop
             l1 = weighted_l1(student[kind], target, float(s["occupied_weight"]), float(s["occupied_level"]))
@@ -222,28 +183,17 @@ class DecoderTrainer(ComponentDistiller):
             target_l1 = (student["lidar_z"] - self._lidar_crop(batch, rows, cols)).abs().mean()
             loss = loss + float(s["lidar_target_weight"]) * target_l1
             terms["l1_target"] = float(target_l1.detach())
-        if pred_target_weight > 0:
-            mse = weighted_mse(student["pred_z"], self._lidar_crop(batch, rows, cols), float(s["target_occupied_weight"]))
-            loss = loss + pred_target_weight * mse
-            terms["mse_pred_target"] = float(mse.detach())
-        if distance_weight > 0:
-            clip = float(s["distance_clip_m"])
-            far = self._lidar_crop(batch, rows, cols, "lidar_distance").clamp(max=clip) / clip
-            distance = (student["pred_z"].clamp(min=0) * far).mean()
-            loss = loss + distance_weight * distance
-            terms["distance_pred"] = float(distance.detach())
         # log.csv has one fixed header: its ``l1`` column holds the mean distillation L1 (both terms on the bar)
         distil = [terms[k] for k in ("l1_lidar", "l1_pred") if k in terms]
         return loss, dict(terms, loss=float(loss.detach()), l1=sum(distil) / max(1, len(distil)))
 
-    def _lidar_crop(self, batch: dict[str, torch.Tensor], rows: slice, cols: slice, key: str = "lidar") -> torch.Tensor:
-        """The pixels of the batch's image ``key`` (the lidar target, its distance map) under the latent
-        window ``rows`` x ``cols``."""
+    def _lidar_crop(self, batch: dict[str, torch.Tensor], rows: slice, cols: slice) -> torch.Tensor:
+        """The lidar target's pixels under the latent window ``rows`` x ``cols``."""
         f = self.model.upscale
 
         def scaled(i: int | None) -> int | None:
             return None if i is None else i * f
-        return batch[key][..., scaled(rows.start):scaled(rows.stop), scaled(cols.start):scaled(cols.stop)].to(self.device)
+        return batch["lidar"][..., scaled(rows.start):scaled(rows.stop), scaled(cols.start):scaled(cols.stop)].to(self.device)
 
     # -- validation ----------------------------------------------------------------------------
     @torch.no_grad()

@@ -1,6 +1,6 @@
 # Ablation (RadarSFD Table II): radar conditioning by cross-attention to radar-BEV tokens instead of
 # latent concatenation (4-channel U-Net input; the SD2 prior's conv_in is used unwidened).
-base: train_paper_recipe.yaml
+base: paper.yaml
 run_dir: runs/ablation_cross_attn
 model:
   conditioning: cross_attn

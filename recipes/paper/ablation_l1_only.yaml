@@ -1,5 +1,5 @@
 # Ablation: pixel loss L1 only (no SSIM, no LPIPS).
-base: train_paper_recipe.yaml
+base: paper.yaml
 run_dir: runs/ablation_l1_only
 pixel_loss:
   ssim: 0.0

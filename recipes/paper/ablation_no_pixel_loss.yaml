@@ -1,5 +1,5 @@
 # Ablation (RadarSFD Table II): latent MSE only (no L1 / SSIM / LPIPS on the decoded x0).
-base: train_paper_recipe.yaml
+base: paper.yaml
 run_dir: runs/ablation_no_pixel_loss
 pixel_loss:
   weight: 0.0

@@ -1,5 +1,5 @@
 # Ablation (RadarSFD Table II): no Marigold prior, the same U-Net from random init.
-base: train_paper_recipe.yaml
+base: paper.yaml
 run_dir: runs/ablation_random_init
 model:
   unet:

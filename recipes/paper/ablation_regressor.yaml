@@ -1,5 +1,5 @@
 # Control: same-size plain regressor (one forward pass, t = T fixed, zero noisy input, same losses).
-base: train_paper_recipe.yaml
+base: paper.yaml
 run_dir: runs/ablation_regressor
 model:
   mode: regressor

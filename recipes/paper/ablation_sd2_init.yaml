@@ -1,5 +1,5 @@
 # Ablation: SD2 prior instead of Marigold (conv_in widened 4 -> 8 by Marigold's repeat-and-halve rule).
-base: train_paper_recipe.yaml
+base: paper.yaml
 run_dir: runs/ablation_sd2_init
 model:
   unet:

@@ -1,5 +1,5 @@
 # Ablation: Garcia et al. 2024 end-to-end single step (t = T, x_T = 0, x0 in one evaluation).
-base: train_paper_recipe.yaml
+base: paper.yaml
 run_dir: runs/ablation_single_step
 training:
   one_step_fraction: 1.0

@@ -5,7 +5,7 @@
 #   models/marigold-depth-v1-1/unet/         prs-eth/marigold-depth-v1-1 U-Net (8 in channels)
 #   models/lpips/vgg16.safetensors, models/lpips/vgg_lin.safetensors   LPIPS-VGG weights
 # Without the TAESD / Marigold dirs the models fall back to RANDOM init (warning in the log).
-#   torchrun --nproc_per_node 4 -m radarsfd_core.cli train --config config/train_paper_recipe.yaml
+#   torchrun --nproc_per_node 4 -m radarsfd_core.cli train --config recipes/paper/paper.yaml
 run_dir: runs/paper_recipe
 seed: 0
 data:

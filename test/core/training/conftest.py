@@ -26,7 +26,7 @@ def make_npz_pairs() -> Callable[..., Path]:
 
 
 def npz_overrides(run_dir: Path, pairs: Path, **training) -> dict:
-    """Overrides of config/train_debug.yaml: npz data, every frame, fp32 (bf16 is emulated on this CPU)."""
+    """Overrides of recipes/debug.yaml: npz data, every frame, fp32 (bf16 is emulated on this CPU)."""
     return {"run_dir": str(run_dir),
             "data": {"source": "npz", "npz_dir": str(pairs), "every": 1, "val_every": 1, "max_val_frames": 2},
             "training": dict({"autocast": "none"}, **training)}

@@ -19,7 +19,7 @@ from radarsfd_core.training.assemble import assemble_denoiser_run
 from radarsfd_core.training.config import DENOISER_DEFAULTS
 
 REPO = Path(__file__).resolve().parents[3]
-CONFIG = REPO / "config" / "train_debug.yaml"
+CONFIG = REPO / "recipes" / "debug.yaml"
 RUN_VAL = {"cd_mean": 0.3, "cd_median": 0.25, "mhd_mean": 0.2, "mhd_median": 0.15, "n_frames": 2, "threshold": 0.3}
 
 

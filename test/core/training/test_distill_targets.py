@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from radarsfd_core.cli import main
-from radarsfd_core.errors import ConfigError, DatasetError
+from radarsfd_core.errors import DatasetError
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.datasets.radarhd import load_png
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
@@ -69,26 +69,22 @@ def test_incomplete_or_foreign_targets_are_refused(setup):
     assert _write(teacher, targets, config, "--samples", "3") == 2
 
 
-def test_mean_bev_targets_hold_the_teachers_soft_output_and_need_intensity_targets(setup):
+def test_only_masks_are_written_and_a_folder_of_soft_targets_is_refused(setup):
+    """The teacher's masks are the one kind of target: a folder an earlier version wrote with the
+    teacher's soft mean BEV (manifest ``target: mean_bev``) is read by no training run and written
+    into by no mask run, and ``--target`` is not an option."""
     teacher, targets, config = setup
-    assert _write(teacher, targets, config, "--target", "mean_bev") == 0
-    data = dict(load_config(str(config), DENOISER_DEFAULTS)["data"], lidar_target="intensity")
-    assert json.loads((targets / "teacher.json").read_text())["target"] == "mean_bev"
-    train, _ = make_sources(data)
-    proc = FrameProcessor(teacher, samples=2, backend="torch")
-    for i in range(len(train)):
-        radar, target = train.load(i)
-        bev = proc.densify_bev(radar).bev
-        assert np.array_equal(target, np.round(np.clip(bev, 0, 1) * 255).astype(np.uint8))
-    assert len(np.unique(target)) > 2                                        # graded, not a mask
-    with pytest.raises(ConfigError, match="would binarise"):                 # pixel > 0 would make every faint pixel a point
-        make_sources(dict(data, lidar_target="binary"))
-    # a mask run into the soft folder (or the reverse) is refused rather than mixed
-    assert _write(teacher, targets, config) == 2
-    mask_only = targets.parent / "mask_targets"
-    assert _write(teacher, mask_only, config) == 0
-    assert "target" not in json.loads((mask_only / "teacher.json").read_text())   # digest as before soft targets
-    assert _write(teacher, mask_only, config, "--target", "mean_bev") == 2
+    assert _write(teacher, targets, config) == 0
+    manifest_path = targets / "teacher.json"
+    manifest = json.loads(manifest_path.read_text())
+    assert "target" not in manifest                                          # the manifest (cache digest) of a mask folder
+    manifest_path.write_text(json.dumps(dict(manifest, target="mean_bev")))
+    data = load_config(str(config), DENOISER_DEFAULTS)["data"]
+    with pytest.raises(DatasetError, match="'mean_bev' targets, not the teacher's masks"):
+        make_sources(data)
+    assert _write(teacher, targets, config) == 2                             # not mixed with masks
+    with pytest.raises(SystemExit):
+        _write(teacher, targets.parent / "other", config, "--target", "mean_bev")
 
 
 def test_a_settings_ramp_makes_the_masks_and_is_recorded(setup, tmp_path):

@@ -19,7 +19,7 @@ from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 from radarsfd_core.training.distill_unet import UNetDistiller, assemble_from_run, distill_unet
 
 REPO = Path(__file__).resolve().parents[3]
-CONFIG = REPO / "config" / "distill_unet_cpu_lite.yaml"
+CONFIG = REPO / "recipes" / "default" / "05_unet_lite.yaml"
 STUDENT = {"block_out_channels": [8, 16], "norm_num_groups": 4}  # narrower than the tiny teacher's (16, 32)
 
 

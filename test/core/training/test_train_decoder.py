@@ -13,15 +13,13 @@ import torch
 
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.models._loading import load_diffusers_dir
-from radarsfd_core.model.models.conditioning import decode_latent
 from radarsfd_core.model.models.pixel_shuffle_decoder import PixelShuffleDecoder
 from radarsfd_core.training.train_decoder import (
-    DecoderTrainer, assemble_from_run, train_decoder, weighted_l1, weighted_mse,
+    DecoderTrainer, assemble_from_run, train_decoder, weighted_l1,
 )
-from radarsfd_core.training.train_decoder import latent_crop
 
 REPO = Path(__file__).resolve().parents[3]
-CONFIG = REPO / "config" / "train_decoder_cpu.yaml"
+CONFIG = REPO / "recipes" / "default" / "03_decoder.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -140,72 +138,6 @@ def test_the_occupied_weight_reaches_the_training_loss(tmp_path, make_npz_pairs,
     assert losses[1.0] != pytest.approx(losses[50.0], rel=1e-3)
     with pytest.raises(ConfigError, match="occupied_weight"):  # named when the trainer starts
         DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, occupied_weight=0.5))
-
-
-def test_weighted_mse_is_least_at_the_weighted_occupancy_probability():
-    """Where a quarter of the targets behind one output are occupied, the constant output with the
-    least squared error is that quarter, or w/4 / (w/4 + 3/4) with the occupied pixels weighted w."""
-    target = torch.zeros(1, 1, 4, 4)
-    target[0, 0, 0] = 1.0  # 4 of 16 occupied
-    grid = torch.linspace(0, 1, 401)
-    for w, best in ((1.0, 0.25), (3.0, 0.5)):
-        losses = torch.stack([weighted_mse(torch.full_like(target, float(c)), target, w) for c in grid])
-        assert float(grid[int(losses.argmin())]) == pytest.approx(best, abs=2.5e-3)
-    assert float(weighted_mse(torch.zeros_like(target), target)) == pytest.approx(0.25)
-    with pytest.raises(ConfigError, match="target_occupied_weight"):
-        weighted_mse(target, target, 0.5)
-
-
-def _single_step_terms(over: dict, key: str):
-    """A trainer of ``over``, one batch of two pairs, its loss and terms, and what the student draws
-    from the batch's ``pred_z`` under the loss's crop next to the batch image ``key`` under it."""
-    trainer = DecoderTrainer(CONFIG, progress=False, overrides=over)
-    trainer.prepare()
-    modules, trainer.model = trainer.build_model()
-    batch = next(iter(torch.utils.data.DataLoader(trainer.build_dataset(), batch_size=2)))
-    loss, terms = trainer.training_loss(batch, torch.Generator().manual_seed(0))
-    rows, cols = latent_crop(torch.Generator().manual_seed(0), tuple(batch["pred_z"].shape[-2:]), [8, 16])
-    f = trainer.model.upscale
-    with torch.no_grad():
-        out = decode_latent(trainer.teacher.vae, batch["pred_z"][:, :, rows, cols], trainer.model)
-    return trainer, batch, loss, terms, out, batch[key][..., rows.start * f:rows.stop * f, cols.start * f:cols.stop * f]
-
-
-def test_the_decoder_learns_the_lidar_on_the_single_steps_latents(tmp_path, make_npz_pairs, teacher_dir, overrides):
-    """``predicted_target_weight``: the student's decoding of the U-Net's one-step latent (``pred_z``)
-    is scored against the lidar target pixels under the same crop, and nothing else when the
-    distillation terms are off."""
-    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
-    over = overrides(pairs, teacher_dir, lidar_latent_weight=0.0, predicted_latent_weight=0.0,
-                     predicted_target_weight=1.0, target_occupied_weight=4.0)
-    trainer, batch, loss, terms, out, lidar = _single_step_terms(over, "lidar")
-    assert set(terms) >= {"mse_pred_target", "loss"} and "l1_pred" not in terms and "l1_lidar" not in terms
-    assert out.shape == lidar.shape
-    assert float(loss.detach()) == pytest.approx(float(weighted_mse(out, lidar, 4.0)), rel=1e-5)
-    loss.backward()
-    assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in trainer.model.parameters())
-
-    empty = dict(batch, lidar=torch.zeros_like(batch["lidar"]))
-    assert trainer.training_loss(empty, torch.Generator().manual_seed(0))[1]["mse_pred_target"] != pytest.approx(
-        terms["mse_pred_target"], rel=1e-3)
-    with pytest.raises(ConfigError, match="target_occupied_weight"):  # named when the trainer starts
-        DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, target_occupied_weight=0.5))
-
-
-def test_the_distance_term_charges_the_single_steps_returns_by_their_distance_to_the_lidar(
-        tmp_path, make_npz_pairs, teacher_dir, overrides):
-    pairs = make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
-    over = overrides(pairs, teacher_dir, lidar_latent_weight=0.0, predicted_latent_weight=0.0,
-                     predicted_distance_weight=1.0, distance_clip_m=0.3)
-    trainer, batch, loss, terms, out, dist = _single_step_terms(over, "lidar_distance")
-    assert "lidar" not in batch and batch["lidar_distance"].shape == (2, 1, 256, 512)
-    assert "distance_pred" in terms and "mse_pred_target" not in terms
-    expected = (out.clamp(min=0) * dist.clamp(max=0.3) / 0.3).mean()
-    assert float(loss.detach()) == pytest.approx(float(expected), rel=1e-5)
-    on_the_lidar = dict(batch, lidar_distance=torch.zeros_like(batch["lidar_distance"]))
-    assert trainer.training_loss(on_the_lidar, torch.Generator().manual_seed(0))[1]["distance_pred"] == 0.0
-    with pytest.raises(ConfigError, match="distance_clip_m"):
-        DecoderTrainer(CONFIG, progress=False, overrides=overrides(pairs, teacher_dir, distance_clip_m=0.0))
 
 
 def test_a_run_continues_from_a_trained_student_of_the_same_preset(tmp_path, make_npz_pairs, teacher_dir, overrides):

@@ -18,7 +18,7 @@ from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 from radarsfd_core.training.train_radar_encoder import RadarEncoderTrainer, assemble_from_run, train_radar_encoder
 
 REPO = Path(__file__).resolve().parents[3]
-CONFIG = REPO / "config" / "train_radar_encoder_cpu.yaml"
+CONFIG = REPO / "recipes" / "default" / "04_radar_encoder.yaml"
 
 
 @pytest.fixture(scope="module")

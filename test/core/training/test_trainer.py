@@ -23,7 +23,7 @@ from radarsfd_core.training.data import BevDataset, make_sources
 from radarsfd_core.training.train_denoiser import DenoiserObjective, build_components, train_denoiser
 
 REPO = Path(__file__).resolve().parents[3]
-DEBUG = REPO / "config" / "train_debug.yaml"
+DEBUG = REPO / "recipes" / "debug.yaml"
 
 
 def _train_steps(csv_path: Path) -> list[int]:

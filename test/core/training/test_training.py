@@ -7,12 +7,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from radarsfd_core.cli import main as cli_main
 from radarsfd_core.errors import ConfigError
@@ -24,7 +26,11 @@ from radarsfd_core.training.loop import StopFlag
 from radarsfd_core.training.train_denoiser import DenoiserNet, DenoiserObjective, build_components, train_denoiser
 
 REPO = Path(__file__).resolve().parents[3]
-CONFIG = REPO / "config"
+RECIPES = REPO / "recipes"
+DEBUG = RECIPES / "debug.yaml"
+# the command each recipe is run with names the defaults its config is merged over
+_COMMAND = re.compile(r"radarsfd(?:_core\.cli)? (train-autoencoder|train-decoder|train-radar-encoder|distill-unet|train) "
+                      r"--config (recipes/\S+\.yaml)")
 
 
 def test_base_inheritance_and_unknown_keys(tmp_path):
@@ -41,21 +47,41 @@ def test_base_inheritance_and_unknown_keys(tmp_path):
         load_config(tmp_path / "cycle.yaml", DENOISER_DEFAULTS)
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in [*CONFIG.glob("train_*.yaml"), *CONFIG.glob("distill_*.yaml")]))
-def test_every_shipped_config_loads(name):
+def _recipe_command(path: Path) -> str:
+    """The ``radarsfd`` command a recipe's own comments run it with, else its base's."""
+    text = path.read_text()
+    for command, named in _COMMAND.findall(text):
+        if REPO / named == path:
+            return command
+    base = yaml.safe_load(text).get("base")
+    assert base, f"{path.relative_to(REPO)} names no command to run it with, and has no base"
+    return _recipe_command((path.parent / base).resolve())
+
+
+def _base_depth(path: Path) -> int:
+    base = yaml.safe_load(path.read_text()).get("base")
+    return 0 if not base else 1 + _base_depth(path.parent / base)
+
+
+@pytest.mark.parametrize("path", sorted(RECIPES.rglob("*.yaml")), ids=lambda p: str(p.relative_to(RECIPES)))
+def test_every_recipe_loads_under_its_commands_defaults(path):
+    """Each recipe resolves (no unknown key) under the defaults of the command it says it is run with,
+    every recipe path its comments name is a file, and no chain of bases is deeper than two."""
     from radarsfd_core.training.config import (
         AE_DEFAULTS, DECODER_DEFAULTS, RADAR_ENCODER_DEFAULTS, UNET_DISTILL_DEFAULTS,
     )
 
-    defaults = (AE_DEFAULTS if "autoencoder" in name else RADAR_ENCODER_DEFAULTS if "radar_encoder" in name
-                else UNET_DISTILL_DEFAULTS if "distill_unet" in name
-                else DECODER_DEFAULTS if "decoder" in name else DENOISER_DEFAULTS)
-    cfg = load_config(CONFIG / name, defaults)
+    defaults = {"train": DENOISER_DEFAULTS, "train-autoencoder": AE_DEFAULTS, "train-decoder": DECODER_DEFAULTS,
+                "train-radar-encoder": RADAR_ENCODER_DEFAULTS, "distill-unet": UNET_DISTILL_DEFAULTS}
+    cfg = load_config(path, defaults[_recipe_command(path)])
     assert cfg["run_dir"]
+    named = re.findall(r"recipes/[\w/]+\.yaml", path.read_text())
+    assert all((REPO / n).is_file() for n in named), [n for n in named if not (REPO / n).is_file()]
+    assert _base_depth(path) <= 2
 
 
 def _debug_cfg(**model):
-    cfg = load_config(CONFIG / "train_debug.yaml", DENOISER_DEFAULTS)
+    cfg = load_config(DEBUG, DENOISER_DEFAULTS)
     cfg["model"].update(model)
     return cfg
 
@@ -120,24 +146,24 @@ def test_npz_pairs_training_with_max_minutes_stop(tmp_path, make_npz_pairs):
     make_npz_pairs(tmp_path / "pairs")
     over = {"run_dir": str(tmp_path / "run"), "data": {"source": "npz", "npz_dir": str(tmp_path / "pairs"),
                                                         "every": 1, "val_every": 1, "max_val_frames": 2}}
-    s = train_denoiser(CONFIG / "train_debug.yaml", progress=False, overrides=over)
+    s = train_denoiser(DEBUG, progress=False, overrides=over)
     assert s["step"] == 4 and math.isfinite(s["best_cd"])
     pipe = RadarSFDPipeline.from_pretrained(tmp_path / "run" / "best")
     assert pipe(np.zeros((256, 64), np.uint8)).bev.shape == (256, 512)
     # a zero time budget stops at once, still with a checkpoint and a clean summary
-    s2 = train_denoiser(CONFIG / "train_debug.yaml", resume=True, progress=False,
+    s2 = train_denoiser(DEBUG, resume=True, progress=False,
                         overrides=dict(over, training={"max_minutes": 0.0, "max_steps": 100}))
     assert s2["stopped_by"] == "max_minutes" and s2["step"] == 4
 
 
 def test_cli_train_debug_then_resume(tmp_path, radarhd_root, capsys):
     run = tmp_path / "run"
-    assert cli_main(["train", "--config", str(CONFIG / "train_debug.yaml"), "--run-dir", str(run), "--no-progress"]) == 0
+    assert cli_main(["train", "--config", str(DEBUG), "--run-dir", str(run), "--no-progress"]) == 0
     assert (run / "checkpoints" / "latest").read_text().strip() == "step_0000004"
     assert (run / "best" / "pipeline_config.json").is_file()
     rows = (run / "log.csv").read_text().splitlines()
     assert rows[0].startswith("step,elapsed_s,kind,loss") and any(",val," in r for r in rows)
-    assert cli_main(["train", "--config", str(CONFIG / "train_debug.yaml"), "--run-dir", str(run), "--no-progress",
+    assert cli_main(["train", "--config", str(DEBUG), "--run-dir", str(run), "--no-progress",
                      "--resume", "--max-steps", "6"]) == 0
     assert (run / "checkpoints" / "latest").read_text().strip() == "step_0000006"
     steps = [int(r.split(",")[0]) for r in (run / "log.csv").read_text().splitlines()[1:] if ",train," in r]
@@ -149,7 +175,7 @@ def test_build_cache_only_is_not_cut_short_by_the_training_budget(tmp_path, make
     explicit ``--max-minutes`` still bounds it (the build stops, saved, and resumes)."""
     make_npz_pairs(tmp_path / "pairs")
     config = tmp_path / "budget.yaml"
-    config.write_text(f"base: {CONFIG / 'train_debug.yaml'}\n"
+    config.write_text(f"base: {DEBUG}\n"
                       f"data: {{source: npz, npz_dir: {tmp_path / 'pairs'}, every: 1, val_every: 1, max_val_frames: 2}}\n"
                       "latent_cache: {batch_size: 1}\ntraining: {max_minutes: 0.0}\n")
 
@@ -167,7 +193,7 @@ def test_build_cache_only_is_not_cut_short_by_the_training_budget(tmp_path, make
 
 def test_cli_train_autoencoder_debug_then_resume(tmp_path, radarhd_root):
     run = tmp_path / "ae"
-    args = ["train-autoencoder", "--config", str(CONFIG / "train_autoencoder_debug.yaml"), "--run-dir", str(run),
+    args = ["train-autoencoder", "--config", str(RECIPES / "debug_autoencoder.yaml"), "--run-dir", str(run),
             "--no-progress"]
     assert cli_main(args) == 0
     assert (run / "best" / "config.json").is_file() and (run / "best" / "val_scores.json").is_file()
@@ -182,7 +208,7 @@ def test_batch_larger_than_dataset_is_a_config_error(tmp_path, make_npz_pairs):
     make_npz_pairs(tmp_path / "pairs", n_files=2, n=2)
     over = {"run_dir": str(tmp_path / "run"), "data": {"source": "npz", "npz_dir": str(tmp_path / "pairs")}}
     with pytest.raises(ConfigError, match="batch_size: 4 exceeds the 1 training pairs"):
-        train_denoiser(CONFIG / "train_debug.yaml", progress=False, overrides=over)
+        train_denoiser(DEBUG, progress=False, overrides=over)
 
 
 def test_cli_reports_config_errors(tmp_path, capsys):
@@ -194,7 +220,7 @@ def test_cli_reports_config_errors(tmp_path, capsys):
 @pytest.mark.slow
 def test_paper_recipe_builds_and_runs_one_step_on_a_tiny_crop():
     """Marigold-size U-Net (random weights without a local Marigold dir), TAESD, concat, L1+SSIM."""
-    cfg = load_config(CONFIG / "train_paper_recipe.yaml", DENOISER_DEFAULTS)
+    cfg = load_config(RECIPES / "paper" / "paper.yaml", DENOISER_DEFAULTS)
     cfg["pixel_loss"]["lpips"] = 0.0  # no local LPIPS weights here (refusal is tested in test_losses)
     cfg["autoencoder"] = {"path": None, "preset": "taesd"}
     comps = build_components(cfg)
