@@ -34,6 +34,9 @@ def installed_env(install: Path) -> dict[str, str]:
     return _packaging_module().installed_env(install)
 #: seconds a node process may take to import torch and load the tiny model on the busy 2-core CPU
 NODE_START_TIMEOUT_S = 180.0
+#: how long the ROS graph (node, topic, publisher lists) may lag behind discovery: a node's messages
+#: can arrive before ``get_node_names_and_namespaces`` lists it, so graph checks poll up to this long
+GRAPH_TIMEOUT_S = 20.0
 
 
 # -- processes --------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from std_msgs.msg import Header
 
 from radarsfd_ros.conversions import image_from_bev
 from radarsfd_ros.densify_node import POINTS_QOS
-from ros_testing import NODE_START_TIMEOUT_S, REPO, NodeProcess, Probe, stamp_key
+from ros_testing import GRAPH_TIMEOUT_S, NODE_START_TIMEOUT_S, REPO, NodeProcess, Probe, stamp_key
 
 RVIZ = REPO / "rviz" / "radarsfd.rviz"
 LAUNCH = REPO / "launch" / "bringup.launch.py"
@@ -100,7 +100,9 @@ def test_bringup_answers_under_namespace_and_remap_with_tf_profile_and_bag(bring
     stamps = {divmod(f.stamp_ns, 10**9) for f in sim_frames}
     probe.spin_until(lambda: any(stamp_key(m.header.stamp) in stamps for m in probe.messages(f"/{NS}/radarsfd/points")),
                      NODE_START_TIMEOUT_S + 60, "points from the played bag", launch)
-    assert ("densify_node", f"/{NS}") in probe.node.get_node_names_and_namespaces()
+    # the graph can lag the data path: points from /r1 may arrive before the node list names it
+    probe.spin_until(lambda: ("densify_node", f"/{NS}") in probe.node.get_node_names_and_namespaces(),
+                     GRAPH_TIMEOUT_S, f"densify_node under /{NS} in the graph", launch)
 
     # a live frame on the remapped input
     header = Header(frame_id="driver_frame")
@@ -141,6 +143,17 @@ def test_bringup_answers_under_namespace_and_remap_with_tf_profile_and_bag(bring
 
 def test_rviz_topics_exist_in_the_running_graph(bringup):
     launch, probe, _ = bringup
+    expected = {f"/{NS}{topic}": DISPLAY_TYPES[display] for topic, display in rviz_topics().items()}
+
+    def listed() -> bool:
+        graph = dict(probe.node.get_topic_names_and_types())
+        return all(kind in graph.get(topic, []) for topic, kind in expected.items())
+
+    # poll: a topic's entry can lag behind discovery (checked once, a slow machine failed it)
+    try:
+        probe.spin_until(listed, GRAPH_TIMEOUT_S, "the RViz topics in the graph", launch)
+    except AssertionError:
+        pass  # the loop below names the missing topic
     graph = dict(probe.node.get_topic_names_and_types())
     for topic, display in rviz_topics().items():
         resolved = f"/{NS}{topic}"  # the launch remaps RViz's topics into the namespace

@@ -22,15 +22,19 @@ from std_msgs.msg import Header
 
 from radarsfd_ros.conversions import image_from_bev
 from radarsfd_ros.densify_node import DIAGNOSTICS_QOS, POINTS_QOS
-from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, node_argv, params
+from ros_testing import GRAPH_TIMEOUT_S, NODE_START_TIMEOUT_S, NodeProcess, Probe, node_argv, params
 
 NODE = "/densify_lifecycle_test"
+#: the node's diagnostics_period_s here: one timer publishes 1 / PERIOD_S messages a second
+PERIOD_S = 0.2
+#: the window the diagnostics rate is counted over
+RATE_WINDOW_S = 3.0
 RELIABLE = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @pytest.fixture(scope="module")
 def managed(rclpy_context, tiny_model_dir, tmp_path_factory):
-    argv = node_argv(*params(model_dir=tiny_model_dir, torch_threads=1, diagnostics_period_s=0.2),
+    argv = node_argv(*params(model_dir=tiny_model_dir, torch_threads=1, diagnostics_period_s=PERIOD_S),
                      "-r", f"__node:={NODE[1:]}", module="radarsfd_ros.densify_lifecycle_node")
     proc = NodeProcess(argv, tmp_path_factory.mktemp("logs") / "lifecycle_node.log")
     probe = Probe("lifecycle_probe")
@@ -100,6 +104,29 @@ def diagnostics_since(probe: Probe, t: float) -> int:
                and any(s.name.startswith(NODE[1:]) for s in m.status))
 
 
+def diagnostics_in_window(probe: Probe, seconds: float = RATE_WINDOW_S) -> int:
+    """How many of the node's /diagnostics were *stamped* within the next ``seconds`` (wall clock).
+
+    Counted by the node's header stamp, not by arrival, so delivery delays and bunching on a loaded
+    machine do not move messages in or out of the window; a second's grace collects the late ones.
+    """
+    start = time.time()
+    probe.spin_for(seconds + 1.0)
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in probe.received["/diagnostics"]
+              if any(s.name.startswith(NODE[1:]) for s in m.status)]
+    return sum(1 for t in stamps if start <= t < start + seconds)
+
+
+def assert_one_timers_rate(count: int, seconds: float = RATE_WINDOW_S) -> None:
+    """One diagnostics timer's worth: at most one period more than nominal (a timer that runs late
+    skips periods, it never catches up in a burst), at least 40 % of it (a loaded 2-core machine
+    delays callbacks). A second timer left from an earlier activation doubles it."""
+    nominal = seconds / PERIOD_S
+    assert 0.4 * nominal <= count <= nominal + 1, (
+        f"{count} /diagnostics in {seconds:.0f} s; one timer of {PERIOD_S} s gives ~{nominal:.0f} "
+        f"(twice that: a timer of an earlier activation still runs)")
+
+
 def test_transitions_through_the_lifecycle_services(managed):
     proc, probe = managed
     assert state(probe) == State.PRIMARY_STATE_UNCONFIGURED
@@ -108,17 +135,16 @@ def test_transitions_through_the_lifecycle_services(managed):
     assert transition(probe, Transition.TRANSITION_CONFIGURE)
     assert state(probe) == State.PRIMARY_STATE_INACTIVE
     assert "loaded model" in proc.log()
-    probe.spin_for(0.5)
+    # the graph lags discovery: wait for the publisher instead of checking once
+    probe.spin_until(lambda: probe.node.count_publishers("radarsfd/points") == 1, GRAPH_TIMEOUT_S,
+                     "the points publisher in the graph", proc)
     assert probe.heatmap.get_subscription_count() == 0  # inactive: no input yet
-    assert probe.node.count_publishers("radarsfd/points") == 1
 
     assert transition(probe, Transition.TRANSITION_ACTIVATE)
     assert state(probe) == State.PRIMARY_STATE_ACTIVE
     probe.spin_until(lambda: probe.heatmap.get_subscription_count() > 0, 10, "the node's input", proc)
     assert frame_answered(probe, proc, 30)
-    t_active = time.monotonic()
-    probe.spin_for(0.6)
-    assert diagnostics_since(probe, t_active) >= 2
+    assert_one_timers_rate(diagnostics_in_window(probe))  # first activation: one timer
 
     assert transition(probe, Transition.TRANSITION_DEACTIVATE)
     assert state(probe) == State.PRIMARY_STATE_INACTIVE
@@ -137,8 +163,10 @@ def test_ros2_lifecycle_cli_reactivates_without_reload_and_cleans_up(managed, ro
         assert out.returncode == 0, out.stdout + out.stderr
         return out.stdout
 
-    if state(probe) != State.PRIMARY_STATE_INACTIVE:  # run alone: bring it to inactive first
-        assert transition(probe, Transition.TRANSITION_CONFIGURE)
+    if state(probe) != State.PRIMARY_STATE_INACTIVE:  # run alone: bring it to inactive first,
+        assert transition(probe, Transition.TRANSITION_CONFIGURE)  # through one activation, so the
+        assert transition(probe, Transition.TRANSITION_ACTIVATE)  # activation below is a re-activation
+        assert transition(probe, Transition.TRANSITION_DEACTIVATE)
     loads = proc.log().count("loaded model")
     assert "Transitioning successful" in ros2_lifecycle("set", NODE, "activate")
     assert ros2_lifecycle("get", NODE).startswith("active")
@@ -146,12 +174,16 @@ def test_ros2_lifecycle_cli_reactivates_without_reload_and_cleans_up(managed, ro
     probe.spin_until(lambda: probe.heatmap.get_subscription_count() > 0, 10, "the node's input", proc)
     assert frame_answered(probe, proc, 30)
     assert time.monotonic() - t0 < 30 and proc.log().count("loaded model") == loads  # no reload
+    # re-activated: one diagnostics timer runs, not the deactivated one beside a new one
+    assert_one_timers_rate(diagnostics_in_window(probe))
 
     assert "Transitioning successful" in ros2_lifecycle("set", NODE, "deactivate")
     assert "Transitioning successful" in ros2_lifecycle("set", NODE, "cleanup")
     assert ros2_lifecycle("get", NODE).startswith("unconfigured")
     assert "model unloaded" in proc.log()
-    assert probe.node.count_publishers("radarsfd/points") == 0  # cleanup destroyed the publishers
+    # cleanup destroyed the publishers (the graph learns it after a while: poll)
+    probe.spin_until(lambda: probe.node.count_publishers("radarsfd/points") == 0, GRAPH_TIMEOUT_S,
+                     "the points publisher to leave the graph", proc)
 
     assert "Transitioning successful" in ros2_lifecycle("set", NODE, "configure")
     assert proc.log().count("loaded model") == loads + 1
