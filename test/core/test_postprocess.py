@@ -3,6 +3,12 @@
 ``_reference`` below is the per-frame code FrameProcessor ran before the precomputed lookups
 (threshold, np.nonzero + cos/sin points, full-image probability map, np.maximum.reduceat over
 the polar nodes of each occupancy cell); every output must match it bit for bit.
+
+The reference is independent of the code it checks: its polar axes and its occupied level are its
+own numbers, written down from the documented conventions (RadarHD's polar BEV, the geometry
+module docstring and the radar's 140 deg field of view), not imported from ``geometry`` or
+``postprocess``. Importing them would let one wrong table -- say a mirrored azimuth -- pass on
+both sides of every comparison.
 """
 
 from __future__ import annotations
@@ -14,23 +20,38 @@ import numpy as np
 import pytest
 
 from radarsfd_core.errors import BevFormatError
-from radarsfd_core.frame_processing import OCCUPIED_MIN, FrameProcessor
+from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.datasets.radarhd import list_pairs, load_png
 from radarsfd_core.model.pipelines.testing import make_tiny_pipeline
 from radarsfd_core.postprocess import _positive_pixels, postprocess
 from radarsfd_core.radar.geometry import (
-    RANGE_MAX_M,
     occupancy_cell_max,
     occupancy_cell_max_positive,
     occupancy_from_polar,
     occupancy_lookup,
     point_threshold_rows,
-    polar_axes,
     polar_uint8,
 )
 from radarsfd_core.radar.preprocess import AZIMUTH_LIMIT_DEG
 
-GRIDS = [(0.05, RANGE_MAX_M, 180.0), (0.05, RANGE_MAX_M, 2 * AZIMUTH_LIMIT_DEG), (0.1, 5.0, 90.0), (0.02, 3.0, 140.0)]
+# ---------------------------------------------------------------- the reference's own numbers
+#: polar BEV rows are range ``linspace(0, 10.8, 256)`` m (RadarHD's images, the radar's 10.8 m)
+REF_RANGE_MAX_M = 10.8
+#: polar BEV columns are azimuth ``linspace(-90, 90, W)`` deg: column 0 is -90 deg, the right-hand
+#: side (y < 0) in REP-103 (x forward, y left); the last column is +90 deg (y > 0)
+REF_AZ_FIRST_DEG, REF_AZ_LAST_DEG = -90.0, 90.0
+#: a point pixel's cell reads at least 51 %: occupied under the ``> 50`` convention of nav2's maps
+REF_OCCUPIED_MIN = 0.51
+#: the radar keeps |azimuth| <= 70 deg (RadarHD's preprocessing): a 140 deg field of view
+REF_FOV_DEG = 140.0
+
+GRIDS = [(0.05, REF_RANGE_MAX_M, 180.0), (0.05, REF_RANGE_MAX_M, REF_FOV_DEG), (0.1, 5.0, 90.0), (0.02, 3.0, 140.0)]
+
+
+def _ref_axes(n_range: int, n_az: int) -> tuple[np.ndarray, np.ndarray]:
+    """The reference's own range (m) and azimuth (rad) of each polar row / column."""
+    return (np.linspace(0.0, REF_RANGE_MAX_M, n_range),
+            np.deg2rad(np.linspace(REF_AZ_FIRST_DEG, REF_AZ_LAST_DEG, n_az)))
 
 
 # ---------------------------------------------------------------- reference (the replaced code)
@@ -55,8 +76,8 @@ def _ref_lookup(n_range: int, n_az: int, resolution_m: float, extent_m: float, f
     gx, gy = np.meshgrid(cx, cy)
     r = np.hypot(gx, gy)
     az = np.arctan2(gy, gx)
-    inside = (r <= min(extent_m, RANGE_MAX_M)) & (np.abs(az) <= np.deg2rad(fov_deg) / 2)
-    ranges, azimuths = polar_axes(n_range, n_az)
+    inside = (r <= min(extent_m, REF_RANGE_MAX_M)) & (np.abs(az) <= np.deg2rad(fov_deg) / 2)
+    ranges, azimuths = _ref_axes(n_range, n_az)
     cell_ri = np.clip(np.searchsorted(ranges, r, side="left"), 0, n_range - 1)
     cell_ai = np.clip(np.searchsorted(azimuths, az, side="left"), 0, n_az - 1)
     rr, aa = np.meshgrid(ranges, azimuths, indexing="ij")
@@ -87,12 +108,12 @@ def occupancy_probability(bev: np.ndarray, threshold: float) -> np.ndarray:
     bev = np.asarray(bev, dtype=np.float32)
     above = bev > threshold
     low = 0.5 * bev / threshold if threshold > 0 else np.zeros_like(bev)
-    high = np.maximum(0.5 + 0.5 * (bev - threshold) / (1.0 - threshold), OCCUPIED_MIN)
+    high = np.maximum(0.5 + 0.5 * (bev - threshold) / (1.0 - threshold), REF_OCCUPIED_MIN)
     return np.clip(np.where(above, high, low), 0.0, 1.0).astype(np.float32)
 
 
 def _reference(bev: np.ndarray, spread: np.ndarray, thr: float, resolution_m: float, extent_m: float, fov_deg: float):
-    ranges, azimuths = polar_axes(256, 512)
+    ranges, azimuths = _ref_axes(256, 512)
     mask = bev > thr
     polar = np.where(mask, 255, 0).astype(np.uint8)
     ri, ai = np.nonzero(mask)
@@ -103,6 +124,21 @@ def _reference(bev: np.ndarray, spread: np.ndarray, thr: float, resolution_m: fl
     intensity = confidence_from_ensemble(bev[ri, ai], spread[ri, ai])
     occ, origin = _ref_occupancy(occupancy_probability(bev, thr), resolution_m, extent_m, fov_deg)
     return polar, points, intensity, occ, origin
+
+
+def test_the_reference_axes_are_the_documented_corners():
+    """The conventions the reference encodes, as single pixels through the code under test: the far
+    row's first column lies on the right (y = -10.8 m), its last on the left (+10.8 m), and a point
+    pixel's cell is occupied (> 50) even just above the threshold."""
+    bev = np.zeros((256, 512), np.float32)
+    bev[255, 0] = bev[255, 511] = bev[128, 256] = 0.41
+    out = postprocess(bev, np.zeros_like(bev), 0.4, 0.05, REF_RANGE_MAX_M, 180.0)
+    az_256 = np.deg2rad(-90.0 + 180.0 * 256 / 511)  # just left of straight ahead
+    expected = [[10.8 / 255 * 128 * np.cos(az_256), 10.8 / 255 * 128 * np.sin(az_256), 0.0],  # polar row-major order
+                [0.0, -10.8, 0.0], [0.0, 10.8, 0.0]]
+    np.testing.assert_allclose(out.points, expected, atol=1e-5)
+    assert out.points[0, 1] > 0  # column 256 is +0.18 deg: left of the x axis
+    assert (out.occupancy.data == 51).sum() >= 3 and out.occupancy.data.max() == 51
 
 
 def _assert_identical(bev: np.ndarray, spread: np.ndarray, thr: float, grid: tuple[float, float, float]) -> None:
@@ -266,7 +302,7 @@ def _reference_ramp(bev: np.ndarray, spread: np.ndarray, near: float, far: float
     thr = rows.astype(np.float32)
     mask = np.stack([bev[i] > thr[i] for i in range(bev.shape[0])])
     prob = np.stack([occupancy_probability(bev[i], float(thr[i])) for i in range(bev.shape[0])])
-    ranges, azimuths = polar_axes(256, 512)
+    ranges, azimuths = _ref_axes(256, 512)
     ri, ai = np.nonzero(mask)
     points = np.zeros((len(ri), 3), dtype=np.float32)
     points[:, 0] = ranges[ri] * np.cos(azimuths[ai])
@@ -322,8 +358,8 @@ def test_a_ramp_keeps_a_near_value_that_it_drops_far_away():
     bev = np.zeros((256, 512), dtype=np.float32)
     bev[10, 256] = bev[250, 256] = 0.5  # the same value near (0.4 m) and far (10.6 m)
     spread = np.zeros_like(bev)
-    constant = postprocess(bev, spread, 0.4, 0.05, RANGE_MAX_M, 140.0)
-    ramp = postprocess(bev, spread, 0.02, 0.05, RANGE_MAX_M, 140.0, threshold_far=0.7)
+    constant = postprocess(bev, spread, 0.4, 0.05, REF_RANGE_MAX_M, 140.0)
+    ramp = postprocess(bev, spread, 0.02, 0.05, REF_RANGE_MAX_M, 140.0, threshold_far=0.7)
     assert len(constant.points) == 2
     assert len(ramp.points) == 1 and ramp.points[0, 0] < 1.0
     occupied_ramp, occupied_constant = ramp.occupancy.data > 50, constant.occupancy.data > 50
