@@ -26,7 +26,7 @@ else
 $(error ROS must be pypi or apt, got '$(ROS)')
 endif
 
-.PHONY: demo test install clean-demo
+.PHONY: demo test install install-slim clean-demo
 
 install: $(STAMP)
 
@@ -50,3 +50,21 @@ test: $(STAMP)
 
 clean-demo:
 	rm -rf $(DEMO_OUT)
+
+# The slim install of a robot computer: the node and evaluate / bag-replay / demo on the model's ONNX
+# graphs, no torch or diffusers (requirements-inference.txt; docs/install.md, "Slim install").
+SLIM_VENV ?= .venv-slim
+SLIM_STAMP := $(SLIM_VENV)/.installed
+
+install-slim: $(SLIM_STAMP)
+
+$(SLIM_STAMP): requirements-inference.txt requirements-ros-pypi.txt setup.py setup.cfg
+ifeq ($(ROS),apt)
+	@$(PYTHON) -c "import rclpy" 2>/dev/null || { echo "ROS=apt: $(PYTHON) cannot import rclpy; run 'source /opt/ros/jazzy/setup.bash' first" >&2; exit 1; }
+endif
+	$(PYTHON) -m venv $(VENV_FLAGS) $(SLIM_VENV)
+	$(SLIM_VENV)/bin/pip install -q --upgrade "pip>=24"
+	$(SLIM_VENV)/bin/pip install -q $(ROS_REQUIREMENTS) -r requirements-inference.txt
+	$(SLIM_VENV)/bin/pip install -q setuptools wheel  # to build the editable install (--no-build-isolation)
+	$(SLIM_VENV)/bin/pip install -q --no-deps --no-build-isolation -e .
+	touch $(SLIM_STAMP)

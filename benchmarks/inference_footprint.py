@@ -86,13 +86,14 @@ def measure_node(python: Path, frames: int, rss_at_s: float, pythonpath: str | N
     env = dict(os.environ)
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
-    argv = [str(python), "-m", "radarsfd_ros.densify_node", "--ros-args", "-p", "backend:=onnxruntime",
-            "-p", "torch_threads:=1", "-p", "qos_overrides./radar/heatmap.subscription.reliability:=reliable"]
+    ns = f"/footprint_{os.getpid()}_{time.monotonic_ns() % 10**6}"  # no other node on the domain answers our frames
+    argv = [str(python), "-m", "radarsfd_ros.densify_node", "--ros-args", "-r", f"__ns:={ns}", "-p", "backend:=onnxruntime",
+            "-p", "torch_threads:=1", "-p", f"qos_overrides.{ns}/radar/heatmap.subscription.reliability:=reliable"]
     log = open(REPO / "out" / "inference_footprint_node.log", "wb") if (REPO / "out").is_dir() else subprocess.DEVNULL
     node = rclpy.create_node(f"footprint_probe_{os.getpid()}")
     got: list[Any] = []
-    node.create_subscription(PointCloud2, "radarsfd/points", got.append, POINTS_QOS)
-    pub = node.create_publisher(Image, "radar/heatmap", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(PointCloud2, f"{ns}/radarsfd/points", got.append, POINTS_QOS)
+    pub = node.create_publisher(Image, f"{ns}/radar/heatmap", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
     images = _frames()
 
     def msg(i: int) -> Image:
@@ -103,7 +104,8 @@ def measure_node(python: Path, frames: int, rss_at_s: float, pythonpath: str | N
                      is_bigendian=0, step=radar.shape[1], data=radar.tobytes())
 
     t0 = time.monotonic()
-    proc = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+    # cwd: `python -m` puts it first on sys.path, so another checkout runs from its own directory
+    proc = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=pythonpath or REPO)
     out: dict[str, Any] = {}
     try:
         next_send = 0.0
@@ -167,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = {}
     try:
         for venv, label, pp in zip(args.venv, labels, paths):
-            python = venv / "bin" / "python"
+            python = venv.resolve() / "bin" / "python"  # absolute: the node may run from another checkout
             run = measure_node(python, args.frames, args.rss_at_s, pp or None, args.timeout_s)
             run["site_packages_mb"] = site_packages_mb(python)
             run["venv"] = str(venv)

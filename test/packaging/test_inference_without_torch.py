@@ -78,19 +78,20 @@ def test_node_publishes_a_densified_real_frame_without_torch(slim_python, tmp_pa
     from radarsfd_ros.densify_node import POINTS_QOS
 
     radar = load_png(sample_pairs()[0].radar_path)
+    ns = f"/torchless_{os.getpid()}"  # a namespace of its own: no other test's node on the domain answers
     context = rclpy.Context()
     rclpy.init(context=context)
     log = open(tmp_path / "node.log", "wb")
     node_proc = subprocess.Popen(
-        [str(slim_python), "-m", "radarsfd_ros.densify_node", "--ros-args", "-p", "torch_threads:=1",
-         "-p", "qos_overrides./radar/heatmap.subscription.reliability:=reliable"],
+        [str(slim_python), "-m", "radarsfd_ros.densify_node", "--ros-args", "-r", f"__ns:={ns}", "-p", "torch_threads:=1",
+         "-p", f"qos_overrides.{ns}/radar/heatmap.subscription.reliability:=reliable"],
         stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
     probe = rclpy.create_node(f"torchless_probe_{os.getpid()}", context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     clouds: list = []
-    probe.create_subscription(PointCloud2, "radarsfd/points", clouds.append, POINTS_QOS)
-    pub = probe.create_publisher(Image, "radar/heatmap", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
+    probe.create_subscription(PointCloud2, f"{ns}/radarsfd/points", clouds.append, POINTS_QOS)
+    pub = probe.create_publisher(Image, f"{ns}/radar/heatmap", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
     header = Header(frame_id="radar")
     header.stamp.sec = 4242
     msg = Image(header=header, height=radar.shape[0], width=radar.shape[1], encoding="mono8", is_bigendian=0,
