@@ -28,6 +28,7 @@ Outputs::
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple
@@ -274,9 +275,13 @@ def run_demo(
             raise DatasetError(f"--out: {out / part} exists from an earlier run; remove it or choose another --out")
     processor = FrameProcessor(**dict(processor_options or {}))
     backend, precision = _backend_and_precision(processor)
-    import torch
+    threads = processor.settings.torch_threads
+    if not threads and backend == "torch":
+        import torch  # only the torch backend: the ONNX Runtime one runs without torch installed
 
-    threads = processor.settings.torch_threads or torch.get_num_threads()
+        threads = torch.get_num_threads()
+    elif not threads:
+        threads = os.cpu_count() or 1  # ONNX Runtime's default: one intra-op thread per core
     s = processor.settings
     log(f"model {processor.model_name} ({s.steps} step(s) x {s.samples} sample(s)), backend {backend}, "
         f"precision {precision}, {threads} torch thread(s)")
