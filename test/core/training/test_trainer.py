@@ -4,6 +4,7 @@ DDP via torchrun, and the data / timestep options of the second CPU model (data.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -109,10 +110,61 @@ def test_sigterm_before_the_first_checkpoint_writes_one(tmp_path, make_npz_pairs
     assert state["step"] == summary["step"] == max(_train_steps(run / "log.csv"))
 
 
+#: torchrun runs this instead of ``-m radarsfd_core.cli``: the same CLI, with an audit hook that records,
+#: per rank, every write the Python runtime makes under the run directory (files opened for writing,
+#: directories made, renames, removals), in ``$WRITES_DIR/rank<RANK>.json`` at exit. Why: ranks write
+#: identical bytes (DDP keeps their weights equal), so the run directory alone cannot tell which rank
+#: wrote it; the per-rank record can. (safetensors writes in Rust, so a checkpoint shows as its
+#: ``.step_*.tmp`` directory being made and renamed, which the hook sees.)
+RANK_WRITES_SHIM = """\
+import atexit, json, os, sys
+
+RUN, OUT, RANK = os.path.realpath(os.environ["RUN_DIR"]), os.environ["WRITES_DIR"], os.environ["RANK"]
+WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_TRUNC
+EVENTS = {"os.mkdir": 0, "os.rename": 0, "os.replace": 0, "os.remove": 0, "os.rmdir": 0, "os.symlink": 1,
+          "os.truncate": 0, "shutil.rmtree": 0, "shutil.copyfile": 1, "shutil.move": 1}
+writes = []
+
+
+def under_run(path):
+    try:
+        path = os.path.realpath(os.fsdecode(path))
+    except TypeError:  # a file descriptor
+        return None
+    return path if path == RUN or path.startswith(RUN + os.sep) else None
+
+
+def hook(event, args):
+    if event == "open":
+        path, mode, flags = args
+        if (isinstance(mode, str) and any(c in mode for c in "wax+")) or (mode is None and flags & WRITE_FLAGS):
+            if (hit := under_run(path)) is not None:
+                writes.append(["open", hit, mode if isinstance(mode, str) else f"flags={flags}"])
+    elif event in EVENTS:
+        if (hit := under_run(args[EVENTS[event]])) is not None:
+            writes.append([event, hit, ""])
+
+
+def dump():
+    with open(os.path.join(OUT, f"rank{RANK}.json"), "w") as fh:
+        json.dump(writes, fh)
+
+
+sys.addaudithook(hook)
+atexit.register(dump)
+from radarsfd_core.cli import main  # noqa: E402
+
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 @pytest.mark.slow
 def test_two_rank_gloo_ddp_ranks_agree_and_only_rank_0_writes(tmp_path, make_npz_pairs):
     pairs = make_npz_pairs(tmp_path / "pairs", n_files=4, n=4)  # 12 training pairs, 6 per rank
-    run, logs = tmp_path / "run", tmp_path / "torchrun_logs"
+    run, logs, writes_dir = tmp_path / "run", tmp_path / "torchrun_logs", tmp_path / "writes"
+    writes_dir.mkdir()
+    shim = tmp_path / "rank_writes_cli.py"
+    shim.write_text(RANK_WRITES_SHIM)
     config = tmp_path / "ddp.yaml"
     config.write_text(f"base: {DEBUG}\nrun_dir: {run}\n"
                       f"data: {{source: npz, npz_dir: {pairs}, every: 1, val_every: 1, max_val_frames: 2}}\n"
@@ -120,8 +172,9 @@ def test_two_rank_gloo_ddp_ranks_agree_and_only_rank_0_writes(tmp_path, make_npz
                       "device: cpu}\n")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
            "--log-dir", str(logs), "--redirects", "3",
-           "-m", "radarsfd_core.cli", "train", "--config", str(config), "--no-progress"]
-    done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
+           str(shim), "train", "--config", str(config), "--no-progress"]
+    env = dict(os.environ, RUN_DIR=str(run), WRITES_DIR=str(writes_dir))
+    done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900, env=env)
     outputs = {rank: "".join(p.read_text() for p in logs.glob(f"*/attempt_0/{rank}/std*.log")) for rank in (0, 1)}
     assert done.returncode == 0, done.stderr[-3000:] + outputs[0][-3000:] + outputs[1][-3000:]
     summaries = {}
@@ -135,11 +188,30 @@ def test_two_rank_gloo_ddp_ranks_agree_and_only_rank_0_writes(tmp_path, make_npz
     checkpoint = Path(summaries[0]["checkpoint"])
     assert checkpoint.name == "step_0000003"
     assert tensors_sha256(load_file(str(checkpoint / "model.safetensors"))) == summaries[0]["weights_sha256"]
-    # only rank 0 wrote: one log row per step, no checkpoint / artefact paths from rank 1
+    # the run directory's contents: one log row per step, the kept checkpoints and artefacts
     assert _train_steps(run / "log.csv") == [1, 2, 3]
     assert sorted(p.name for p in (run / "checkpoints").glob("step_*")) == ["step_0000002", "step_0000003"]
     assert "checkpoint" not in summaries[1] and "final" not in summaries[1]
     assert (run / "best" / "pipeline_config.json").is_file() and (run / "final" / "pipeline_config.json").is_file()
+    # ... and who wrote them, by each rank's own record: rank 0 all of it, rank 1 nothing. Two things
+    # rank 1 does by design are not writes of its own: making the run directory (every rank does,
+    # before it knows its role), and opening the latent cache rank 0 built (its lock, mkdir of the
+    # existing cache directory, the arrays as r+ memmaps: ``prepare``, "the other ranks wait and open it")
+    rank_writes = {r: json.loads((writes_dir / f"rank{r}.json").read_text()) for r in (0, 1)}
+    run_path = os.path.realpath(run)
+
+    def top(path: str) -> str:
+        return Path(path).relative_to(run_path).parts[0]
+
+    wrote = {r: {top(path) for _, path, _ in w if path != run_path} for r, w in rank_writes.items()}
+    assert {"log.csv", "config.json", "checkpoints", "best", "final", "latent_cache"} <= wrote[0], rank_writes[0]
+    assert any(event == "os.rename" and Path(path).name.startswith(".step_0000003") for event, path, _ in rank_writes[0])
+    assert any(Path(path).name == "meta.json" and "w" in mode for _, path, mode in rank_writes[0])  # rank 0 built the cache
+    outside_cache = [w for w in rank_writes[1] if w[1] != run_path and top(w[1]) != "latent_cache"]
+    assert outside_cache == [], f"rank 1 wrote into the run directory: {outside_cache}"
+    cache_writes = [w for w in rank_writes[1] if w[1] != run_path and top(w[1]) == "latent_cache"
+                    and not (w[0] == "os.mkdir" or Path(w[1]).name == ".lock" or w[2] in ("r+", "r+b", "rb+"))]
+    assert cache_writes == [], f"rank 1 wrote into rank 0's latent cache: {cache_writes}"
 
 
 def test_mirrored_pair_equals_the_flipped_original(tmp_path, make_npz_pairs):
