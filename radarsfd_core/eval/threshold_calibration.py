@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = ["CRITERIA", "DEFAULT_THRESHOLDS", "ThresholdCalibration", "ValidationOutputs", "calibrate_point_threshold",
            "check_criterion", "check_far_thresholds", "check_thresholds", "choose_threshold", "chosen_per_trajectory",
-           "format_calibration", "ramp_candidates", "ramp_key", "score_ramps", "validation_outputs"]
+           "format_calibration", "ramp_candidates", "ramp_key", "score_ramps", "score_thresholds", "validation_outputs"]
 
 DEFAULT_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3)
 #: how the sweep picks its threshold: the figure to minimise over the candidates
@@ -147,6 +147,24 @@ def score_ramps(bevs: Sequence[np.ndarray], lidars: Sequence[np.ndarray], ramps:
     return {ramp: summarize(s) for ramp, s in scores.items()}
 
 
+def score_thresholds(preds: Sequence[np.ndarray], gts: Sequence[np.ndarray], thresholds: Sequence[float],
+                     criterion: str = "cd") -> dict[str, Any]:
+    """Per-threshold summaries; ``threshold`` = the one that minimises ``criterion``, with its figures.
+
+    The sweep both the calibration here and the trainers' validation (``training.validation``, which
+    re-exports it) score with, so the two cannot pick a threshold by different rules.
+    """
+    from radarsfd_core.eval.metrics import score_polar_pair, summarize
+    from radarsfd_core.radar.geometry import polar_uint8
+
+    per: dict[float, dict[str, float]] = {}
+    for thr in thresholds:
+        scores = [score_polar_pair(polar_uint8(p, thr), g) for p, g in zip(preds, gts)]
+        per[float(thr)] = summarize(scores)
+    best_thr = choose_threshold(per, criterion)
+    return dict(per_threshold=per, threshold=best_thr, **per[best_thr])
+
+
 def choose_threshold(per_threshold: dict[float, dict[str, float]], criterion: str = "cd") -> float:
     """The candidate whose RadarHD summary minimises ``criterion`` (:data:`CRITERIA`; first on ties)."""
     check_criterion(criterion)
@@ -177,7 +195,6 @@ def calibrate_point_threshold(
     """
     from radarsfd_core.frame_processing import FrameProcessor
     from radarsfd_core.model.pipelines.pipeline_config import load_pipeline_config, setting_key, write_pipeline_config
-    from radarsfd_core.training.validation import score_thresholds
 
     candidates = check_thresholds(thresholds)
     fars = check_far_thresholds(far_thresholds)

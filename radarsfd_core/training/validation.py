@@ -5,6 +5,10 @@ against the raw lidar PNG with :func:`radarsfd_core.eval.metrics.score_polar_pai
 the lowest mean Chamfer distance (``validation.criterion: cd``, the default) or the lowest sum of
 the CD and MHD means (``cd+mhd``) is the one stored as the pipeline's ``point_threshold``, and the
 same figure decides a run's best checkpoint.
+
+The sweep itself (:func:`score_thresholds`) lives in :mod:`radarsfd_core.eval.threshold_calibration`,
+with the threshold choice it uses; it is re-exported here for the trainers. The dependency runs one
+way, training -> eval: eval never imports this module (the two used to import each other).
 """
 
 from __future__ import annotations
@@ -13,26 +17,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from radarsfd_core.eval.threshold_calibration import score_thresholds
 from radarsfd_core.training.data import PairSource
 
 __all__ = ["ValResult", "score_thresholds", "validate"]
 
 ValResult = dict[str, Any]
-
-
-def score_thresholds(preds: Sequence[np.ndarray], gts: Sequence[np.ndarray], thresholds: Sequence[float],
-                     criterion: str = "cd") -> ValResult:
-    """Per-threshold summaries; ``threshold`` = the one that minimises ``criterion``, with its figures."""
-    from radarsfd_core.eval.metrics import score_polar_pair, summarize
-    from radarsfd_core.eval.threshold_calibration import choose_threshold
-    from radarsfd_core.radar.geometry import polar_uint8
-
-    per: dict[float, dict[str, float]] = {}
-    for thr in thresholds:
-        scores = [score_polar_pair(polar_uint8(p, thr), g) for p, g in zip(preds, gts)]
-        per[float(thr)] = summarize(scores)
-    best_thr = choose_threshold(per, criterion)
-    return dict(per_threshold=per, threshold=best_thr, **per[best_thr])
 
 
 def validate(predict: Callable[[np.ndarray], np.ndarray], source: PairSource, thresholds: Sequence[float],

@@ -205,3 +205,25 @@ def test_the_chosen_threshold_is_reported_per_trajectory(radarhd_root, model_dir
         weighted = sum(m[key] * m["frames"] for m in per.values()) / sweep["frames"]
         assert weighted == pytest.approx(chosen[key], rel=1e-9)
     assert "the chosen threshold on each trajectory:" in printed and f"trajectory {min(map(int, per))} (" in printed
+
+
+def test_eval_does_not_import_training_and_the_old_name_still_works():
+    """eval/threshold_calibration and training/validation used to import each other (score_thresholds
+    lived in training, choose_threshold in eval). The sweep is eval's now; training re-exports it, and
+    no module of radarsfd_core/eval imports radarsfd_core.training, at the top or inside a function."""
+    import ast
+    from pathlib import Path
+
+    import radarsfd_core.eval as eval_pkg
+    from radarsfd_core.eval import threshold_calibration
+    from radarsfd_core.training import validation
+
+    assert validation.score_thresholds is threshold_calibration.score_thresholds
+    assert "score_thresholds" in threshold_calibration.__all__ and "score_thresholds" in validation.__all__
+    offenders = []
+    for path in sorted(Path(eval_pkg.__file__).parent.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            offenders += [f"{path.name}:{node.lineno} {n}" for n in names if n.startswith("radarsfd_core.training")]
+    assert offenders == [], offenders
