@@ -88,6 +88,9 @@ def overlay_env(install: Path, env: dict[str, str] | None = None) -> dict[str, s
     return env
 
 
+from ros_testing import ros2_daemon_pids, stop_ros2_daemon  # noqa: E402
+
+
 def ros2_daemon_running(env: dict[str, str]) -> bool:
     """Whether a ``ros2`` daemon serves ``env``'s ROS_DOMAIN_ID (``ros2 daemon status``)."""
     out = subprocess.run(["ros2", "daemon", "status"], env=env, capture_output=True, text=True, timeout=60)
@@ -126,10 +129,12 @@ def ros2_env():
     env = overlay_env(ws / "install")
     env["AMENT_PREFIX_PATH"] += os.pathsep + str(venv)  # message packages pip installed into the venv
     env["PATH"] = f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}"
-    daemon_before = ros2_daemon_running(env)
+    assert env["ROS_DOMAIN_ID"] == os.environ["ROS_DOMAIN_ID"]  # the CLI talks to the tests' domain
+    daemon_before = ros2_daemon_running(env) or bool(ros2_daemon_pids(env["ROS_DOMAIN_ID"]))
     yield env
     if not daemon_before:
-        subprocess.run(["ros2", "daemon", "stop"], env=env, capture_output=True, text=True, timeout=60)
+        left = stop_ros2_daemon(env)
+        assert not left, f"ros2 daemon for ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']} still running after `ros2 daemon stop`: pids {left}"
 
 
 # -- the package built with colcon, once per run (test/packaging's fixture, reused) -----------

@@ -193,3 +193,30 @@ def read_cloud(msg) -> dict[str, np.ndarray]:
         rows.extend(struct.iter_unpack(fmt, row))
     cols = list(zip(*rows)) if rows else [[] for _ in names]
     return {name: np.asarray(col) for name, col in zip(names, cols)}
+
+
+# -- the ros2 CLI's daemon ----------------------------------------------------------------------
+def ros2_daemon_pids(domain_id: str) -> list[int]:
+    """Pids of the ``ros2`` daemons serving ``domain_id``: ros2cli starts each as
+    ``python -c ... --name ros2-daemon --ros-domain-id N --rmw-implementation ...``."""
+    import psutil
+
+    pids = []
+    for proc in psutil.process_iter(["pid", "cmdline"]):
+        cmd = proc.info["cmdline"] or []
+        if "ros2-daemon" in cmd and "--ros-domain-id" in cmd:
+            at = cmd.index("--ros-domain-id")
+            if at + 1 < len(cmd) and cmd[at + 1] == str(domain_id):
+                pids.append(proc.info["pid"])
+    return pids
+
+
+def stop_ros2_daemon(env: dict[str, str], timeout: float = 20.0) -> list[int]:
+    """``ros2 daemon stop`` in ``env`` (so its ROS_DOMAIN_ID), then wait for the process to exit.
+
+    Returns the pids of that domain's daemons still alive after ``timeout`` (empty: all gone)."""
+    subprocess.run(["ros2", "daemon", "stop"], env=env, capture_output=True, text=True, timeout=60)
+    end = time.monotonic() + timeout
+    while (left := ros2_daemon_pids(env["ROS_DOMAIN_ID"])) and time.monotonic() < end:
+        time.sleep(0.2)
+    return left
