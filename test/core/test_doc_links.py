@@ -14,7 +14,7 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DOCUMENTS = [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs").glob("*.md")),
-             *sorted((REPO_ROOT / "models").glob("*/README.md")), *sorted((REPO_ROOT / "teachers").glob("*/README.md"))]
+             *sorted((REPO_ROOT / "models").glob("*/README.md"))]  # teachers/ left the tree (cf31252 has it)
 _LINK = re.compile(r"\]\(([^)\s]+)\)")
 _EXTERNAL = ("http://", "https://", "mailto:")
 
