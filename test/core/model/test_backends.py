@@ -280,8 +280,8 @@ def test_single_step_graph_for_another_timestep_is_stale(shipped_copy):
 
 
 def test_onnxruntime_backend_starts_without_diffusers():
-    """The default path (auto -> onnxruntime, one step) never imports diffusers, which costs ~5 CPU s
-    at every start; multi-step sampling builds the scheduler (and imports diffusers) when first asked."""
+    """The onnxruntime backend never imports diffusers (about 5 CPU s at every start), at one step or at
+    several: its multi-step DDIM schedule is numpy (``numpy_sampling``)."""
     code = (
         "import sys, numpy as np\n"
         "from radarsfd_core.frame_processing import FrameProcessor\n"
