@@ -144,16 +144,21 @@ def test_export_parity_with_the_decoder(exported_with_decoder):
     assert single.bev.shape == (256, 512)
 
 
+def _flip_a_decoder_weight_bit(model: Path) -> None:
+    """One bit of the decoder's weights changed in place: the smallest edit the stale check must see."""
+    weights = model / "decoder" / "diffusion_pytorch_model.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-3] ^= 0x01
+    weights.write_bytes(bytes(data))
+
+
 @pytest.mark.parametrize("change", ["decoder_weight", "decoder_removed"])
 def test_stale_check_covers_the_shipped_decoder(tmp_path, change):
     """The shipped graphs were exported with its decoder: changing or removing it makes them stale."""
     model = Path(shutil.copytree(SHIPPED, tmp_path / "m"))
     verify_graphs(model)
     if change == "decoder_weight":
-        weights = model / "decoder" / "diffusion_pytorch_model.safetensors"
-        data = bytearray(weights.read_bytes())
-        data[-3] ^= 0x01
-        weights.write_bytes(bytes(data))
+        _flip_a_decoder_weight_bit(model)
     else:
         shutil.rmtree(model / "decoder")
     with pytest.raises(CheckpointError, match="stale.*decoder/"):
@@ -172,10 +177,7 @@ def test_stale_check_covers_the_decoder(exported_with_decoder, exported_without_
     model = Path(shutil.copytree(exported_without_decoder if change == "decoder_added" else dec_dir, tmp_path / "m"))
     verify_graphs(model)
     if change == "decoder_weight":
-        weights = model / "decoder" / "diffusion_pytorch_model.safetensors"
-        data = bytearray(weights.read_bytes())
-        data[-3] ^= 0x01
-        weights.write_bytes(bytes(data))
+        _flip_a_decoder_weight_bit(model)
     elif change == "decoder_config":
         cfg = model / "decoder" / "config.json"
         cfg.write_text(cfg.read_text().replace('"act_fn": "relu"', '"act_fn": "silu"'))
