@@ -86,7 +86,10 @@ def bringup(rclpy_context, ros2_env, colcon_install, tiny_model_dir, sim_bag, tm
     env = launch_env(ros2_env, colcon_install)
     argv = ["ros2", "launch", "radarsfd_ros", "bringup.launch.py", f"namespace:={NS}", "heatmap_topic:=/drv/heatmap",
             f"params_file:={params}", f"parent_frame:={PARENT}", f"radar_frame:={CHILD}", "z:=0.25", "yaw:=1.5708",
-            "rviz:=true", "log_level:=info", f"bag:={sim_bag}", "bag_rate:=0.5"]
+            "rviz:=true", "log_level:=info", f"bag:={sim_bag}", "bag_rate:=0.5",
+            # looped: the node's best-effort reader can match the player's writer after the first pass
+            # on a loaded machine, and a volatile reader never gets what was sent before it matched
+            "bag_loop:=true"]
     launch = NodeProcess(argv, logs / "launch.log", env=env)
     yield launch, probe, env
     probe.destroy()
@@ -114,8 +117,12 @@ def test_bringup_answers_under_namespace_and_remap_with_tf_profile_and_bag(bring
     cloud = next(m for m in probe.messages(f"/{NS}/radarsfd/points") if m.header.stamp.sec == 4321)
     assert cloud.header.frame_id == CHILD  # outputs stamped with the transform's child frame
 
+    # /tf_static has two latched publishers here, the launch's transform and the played bag's own
+    # (base_link -> radar): take the launch's
     echo = subprocess.run(["ros2", "topic", "echo", "--once", "--qos-durability", "transient_local",
-                           "--qos-reliability", "reliable", "/tf_static", "tf2_msgs/msg/TFMessage"],
+                           "--qos-reliability", "reliable",
+                           "--filter", f"any(t.child_frame_id == {CHILD!r} for t in m.transforms)",
+                           "/tf_static", "tf2_msgs/msg/TFMessage"],
                           env=env, capture_output=True, text=True, timeout=60)
     assert echo.returncode == 0, echo.stdout + echo.stderr
     tf = yaml.safe_load(echo.stdout.split("---")[0])["transforms"][0]
