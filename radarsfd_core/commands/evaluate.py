@@ -11,6 +11,7 @@ from radarsfd_core.io.datasets.radarhd import default_radarhd_root
 from radarsfd_core.defaults import default_model_dir, resolve_model_dir
 from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.backends import add_backend_arguments
+from radarsfd_core.run_conditions import run_conditions
 from radarsfd_core.eval.evaluate import (
     BatchPredictor,
     Method,
@@ -102,8 +103,6 @@ def run(args: argparse.Namespace) -> int:
     for key in ("steps", "samples"):
         if getattr(args, key) is not None:
             settings[key] = getattr(args, key)
-    from radarsfd_core.run_conditions import run_conditions
-
     conditions = run_conditions(getattr(methods.get("radarsfd"), "processor", None))
     write_evaluation_outputs(args.out, result, extra={"settings": settings}, title=title, conditions=conditions)
     print(format_table(result.summary, len(result.frames)))

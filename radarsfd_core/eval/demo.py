@@ -47,6 +47,7 @@ from radarsfd_core.io.bag_writer import NODE_OUTPUT_TOPICS
 from radarsfd_core.io.datasets.radarhd import load_png, radarhd_prediction_path
 from radarsfd_core.radar.cfar import cfar_from_bev
 from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
+from radarsfd_core.run_conditions import run_conditions
 
 __all__ = [
     "DemoResult",
@@ -197,8 +198,6 @@ def run_real_sample(
     scores = score_real_sample(processor, sample_root, every=every, progress=progress)
     latency = latency_summary(scores.timings)
     backend, precision = _backend_and_precision(processor)
-    from radarsfd_core.run_conditions import run_conditions
-
     conditions = run_conditions(processor)
     all_frames_path = write_evaluation_outputs(
         out / "all_frames", scores.all_frames, extra={"sample": SAMPLE_RULE},

@@ -41,6 +41,7 @@ from radarsfd_core.io.datasets.radarhd import (
 from radarsfd_core.errors import ConfigError, DatasetError
 from radarsfd_core.io.datasets.pair_files import PairFrame, list_pair_frames, read_pair_file
 from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
+from radarsfd_core.run_conditions import RUN_CONDITIONS_KEY
 from radarsfd_core.eval.metrics import FrameScore, plot_cdf, score_polar_predictions, summarize
 
 __all__ = [
@@ -315,8 +316,6 @@ def write_evaluation_outputs(
     if extra:
         metrics.update(extra)
     if conditions is not None:
-        from radarsfd_core.run_conditions import RUN_CONDITIONS_KEY
-
         metrics[RUN_CONDITIONS_KEY] = dict(conditions)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     with open(out / "per_frame.csv", "w", newline="") as fh:

@@ -45,6 +45,7 @@ from radarsfd_core.io.bag_writer import NodeOutputBagWriter, Storage
 from radarsfd_core.io.bags import bag_typestore, iter_radar_lidar_pairs
 from radarsfd_core.radar.cfar import cfar_bev
 from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, points_to_polar_image
+from radarsfd_core.run_conditions import run_conditions
 
 __all__ = [
     "LIDAR_Z_LIMIT_M",
@@ -197,8 +198,6 @@ def replay_bag(
         "latency_warmup_frames": min(WARMUP_FRAMES, len(timings) - 1),
         "frames_skipped": skipped,
     }
-    from radarsfd_core.run_conditions import run_conditions
-
     metrics_path = write_evaluation_outputs(out, evaluation, extra=extra, title=f"replay {bag.name}",
                                             conditions=run_conditions(processor))
     picks = np.unique(np.linspace(0, len(kept_images) - 1, min(grid_frames, len(kept_images))).round().astype(int))

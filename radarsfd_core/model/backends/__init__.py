@@ -85,8 +85,6 @@ def load_backend(model_dir: str | Path, backend: str = "auto", device: str = "cp
             if backend == "onnxruntime":
                 raise
             reason = str(err)
-            if importlib.util.find_spec("torch") is not None:  # without torch the error below says it all
-                warnings.warn(f"backend auto: using torch, not onnxruntime: {reason}", BackendFallbackWarning, stacklevel=2)
     if importlib.util.find_spec("torch") is None:  # a slim install (requirements-inference.txt): say the fix
         why = f"the ONNX graphs are not usable ({reason}); " if reason else ""
         raise ConfigError(
@@ -94,6 +92,8 @@ def load_backend(model_dir: str | Path, backend: str = "auto", device: str = "cp
             f"(`radarsfd export {model_dir}`) and copy the model directory here, or install torch "
             f"(docs/install.md, `make install`)"
         )
+    if reason is not None:
+        warnings.warn(f"backend auto: using torch, not onnxruntime: {reason}", BackendFallbackWarning, stacklevel=2)
     from radarsfd_core.model.backends.torch_backend import TorchBackend
 
     return TorchBackend.from_dir(model_dir, device=device, precision=resolved, fallback_reason=reason)

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from radarsfd_core.errors import CheckpointError, ConfigError
+from radarsfd_core.model.pipelines.pipeline_config import zero_initial_latents
 
 __all__ = ["DDIM", "ensemble_mean_std", "initial_latents", "torch_randn"]
 
@@ -125,7 +126,7 @@ def torch_randn(shape: tuple[int, ...], seed: int) -> np.ndarray:
 def initial_latents(config: Any, shape: tuple[int, ...], seed: int | None, samples: int = 1) -> np.ndarray:
     """x_T as :func:`radarsfd_core.model.pipelines.pipeline_config.initial_latents` draws it (zeros
     for a regressor or ``init_noise: zero`` with one sample, else seeded gaussian), in numpy."""
-    if config.mode == "regressor" or (config.init_noise == "zero" and samples == 1):
+    if zero_initial_latents(config, samples):
         return np.zeros(shape, _F32)
     if seed is None:  # unseeded, as torch's default generator: any gaussian draw
         return np.random.default_rng().standard_normal(shape, dtype=_F32)

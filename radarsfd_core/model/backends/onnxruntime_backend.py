@@ -17,9 +17,7 @@ A caller's own ``torch.Generator`` (``generator=``) still draws with torch.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
-
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,14 +27,13 @@ from radarsfd_core.model.backends.base import InferenceBackend
 from radarsfd_core.model.backends.graphs import verify_graphs
 from radarsfd_core.model.pipelines.pipeline_config import (
     LIDAR_SHAPE,
-    RADAR_SHAPE,
     RadarSFDOutput,
     load_pipeline_config,
+    radar_input_array,
     read_scheduler_config,
     resolve_sampling,
     single_step_timestep,
 )
-from radarsfd_core.radar.bev_input import check_radar_bev
 
 if TYPE_CHECKING:
     import torch
@@ -149,7 +146,7 @@ class OnnxRuntimeBackend(InferenceBackend):
         """Same contract as ``RadarSFDPipeline.__call__`` (without explicit ``latents``)."""
         cfg = self.config
         steps, k, _ = resolve_sampling(cfg, steps, samples, None, None)  # seed -> numpy draw below, not a torch generator
-        radar, batched = _radar_input(radar_bev)  # [B,1,256,64] float32
+        radar, batched = radar_input_array(radar_bev)  # [B,1,256,64] float32
         b = radar.shape[0]
         shape = (b * k, 4, *_LATENT_HW)
         if generator is not None:  # the caller's torch generator: torch draws (the caller has torch)
@@ -183,14 +180,3 @@ class OnnxRuntimeBackend(InferenceBackend):
             x = x0 if i == len(timesteps) - 1 else prev
         (bev,) = self._run("decode", latent=np.ascontiguousarray(x, dtype=np.float32))  # [B*K,1,256,512]
         return numpy_sampling.ensemble_mean_std(np.asarray(bev, dtype=np.float32).reshape(b, k, *LIDAR_SHAPE))
-
-
-def _radar_input(radar_bev: Any) -> tuple[np.ndarray, bool]:
-    """As ``pipeline_config.check_radar_input``, in numpy: uint8 (0..255) or float (0..1) ``(256,64)`` /
-    ``(B,256,64)`` -> ``[B,1,256,64]`` float32 and whether the input was batched (BevFormatError otherwise)."""
-    if hasattr(radar_bev, "detach"):  # a torch tensor: the caller has torch
-        radar_bev = radar_bev.detach().cpu().numpy()
-    arr = check_radar_bev(np.asarray(radar_bev), shape=RADAR_SHAPE, batch=True)
-    batched = arr.ndim == 3
-    x = arr.astype(np.float32) / 255.0 if arr.dtype == np.uint8 else arr.astype(np.float32)
-    return (x if batched else x[None])[:, None], batched

@@ -29,20 +29,22 @@ __all__ = [
     "ALIGNMENTS",
     "LIDAR_SHAPE",
     "PIPELINE_CONFIG_NAME",
-    "RADAR_SHAPE",
-    "SCHEDULER_CONFIG_NAME",
     "PipelineConfig",
+    "RADAR_SHAPE",
     "RadarSFDOutput",
+    "SCHEDULER_CONFIG_NAME",
     "check_radar_input",
     "confidence_map_from_entry",
     "initial_latents",
     "load_pipeline_config",
     "parse_setting_key",
+    "radar_input_array",
     "read_scheduler_config",
     "resolve_sampling",
     "setting_key",
     "single_step_timestep",
     "write_pipeline_config",
+    "zero_initial_latents",
 ]
 
 #: radar alignment to the lidar latent grid (:mod:`radarsfd_core.model.models.conditioning`)
@@ -253,6 +255,12 @@ def write_pipeline_config(path: str | Path, config: PipelineConfig) -> Path:
     return cfg_file
 
 
+def zero_initial_latents(config: PipelineConfig, samples: int) -> bool:
+    """Whether x_T is zeros (a regressor, or ``init_noise: zero`` with one sample per frame) rather
+    than seeded gaussian: the one rule every backend's x_T follows."""
+    return config.mode == "regressor" or (config.init_noise == "zero" and samples == 1)
+
+
 def initial_latents(config: PipelineConfig, shape: tuple[int, ...], generator: torch.Generator | None,
                     samples: int = 1, device: str | torch.device = "cpu") -> torch.Tensor:
     """Initial x_T of ``shape`` ``[B*K,4,h,w]``: zeros (regressor, or init_noise zero with one sample
@@ -260,7 +268,7 @@ def initial_latents(config: PipelineConfig, shape: tuple[int, ...], generator: t
     so the same seed gives the same x_T whichever backend runs the network."""
     import torch  # here, not at module level: the ONNX Runtime backend reads this module without torch
 
-    if config.mode == "regressor" or (config.init_noise == "zero" and samples == 1):
+    if zero_initial_latents(config, samples):
         return torch.zeros(shape, device=device)
     return torch.randn(shape, generator=generator, device=generator.device if generator else "cpu").to(device)
 
@@ -289,23 +297,28 @@ class RadarSFDOutput(NamedTuple):
     spread: np.ndarray
 
 
-def check_radar_input(radar_bev: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, bool]:
-    """Radar BEV uint8 (0..255) or float (0..1), ``(256,64)`` or ``(B,256,64)`` -> ``[B,1,256,64]`` float32.
+def radar_input_array(radar_bev: Any) -> tuple[np.ndarray, bool]:
+    """Radar BEV uint8 (0..255) or float (0..1), ``(256,64)`` or ``(B,256,64)`` (numpy or a torch
+    tensor) -> ``[B,1,256,64]`` float32 numpy, without importing torch (the ONNX Runtime backend).
 
-    Returns the tensor and whether the input was batched. Wrong shape, dtype, NaN/inf or float
+    Returns the array and whether the input was batched. Wrong shape, dtype, NaN/inf or float
     values outside [0, 1] raise BevFormatError.
     """
-    import torch  # the torch pipeline's input check (see initial_latents)
-
-    if isinstance(radar_bev, torch.Tensor):
-        arr = radar_bev.detach().cpu().numpy()
-    else:
-        arr = np.asarray(radar_bev)
-    arr = check_radar_bev(arr, shape=RADAR_SHAPE, batch=True)
+    if hasattr(radar_bev, "detach"):  # a torch tensor: the caller has torch
+        radar_bev = radar_bev.detach().cpu().numpy()
+    arr = check_radar_bev(np.asarray(radar_bev), shape=RADAR_SHAPE, batch=True)
     batched = arr.ndim == 3
     x = arr.astype(np.float32) / 255.0 if arr.dtype == np.uint8 else arr.astype(np.float32)  # a copy
     x = x if batched else x[None]
-    return torch.from_numpy(x)[:, None], batched  # [B,1,256,64]
+    return x[:, None], batched  # [B,1,256,64]
+
+
+def check_radar_input(radar_bev: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, bool]:
+    """:func:`radar_input_array` as a torch tensor (the torch pipeline's input check)."""
+    import torch  # the torch pipeline only (see initial_latents)
+
+    x, batched = radar_input_array(radar_bev)
+    return torch.from_numpy(x), batched
 
 
 def read_scheduler_config(path: str | Path, config: PipelineConfig) -> dict[str, Any]:
