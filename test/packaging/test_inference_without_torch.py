@@ -75,6 +75,7 @@ def test_node_publishes_a_densified_real_frame_without_torch(slim_python, tmp_pa
 
     from radarsfd_core.eval.real_sample import sample_pairs
     from radarsfd_core.io.datasets.radarhd import load_png
+    from radarsfd_ros.conversions import image_from_bev
     from radarsfd_ros.densify_node import POINTS_QOS
 
     radar = load_png(sample_pairs()[0].radar_path)
@@ -94,8 +95,7 @@ def test_node_publishes_a_densified_real_frame_without_torch(slim_python, tmp_pa
     pub = probe.create_publisher(Image, f"{ns}/radar/heatmap", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
     header = Header(frame_id="radar")
     header.stamp.sec = 4242
-    msg = Image(header=header, height=radar.shape[0], width=radar.shape[1], encoding="mono8", is_bigendian=0,
-                step=radar.shape[1], data=radar.astype(np.uint8).tobytes())
+    msg = image_from_bev(radar.astype(np.uint8), header)  # mono8, as a driver's heatmap
     try:
         end, next_send = time.monotonic() + NODE_TIMEOUT_S, 0.0
         while not clouds:
