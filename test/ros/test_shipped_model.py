@@ -25,11 +25,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Header
 
-from scipy.spatial import cKDTree
-
 from radarsfd_core.defaults import default_model_dir
 from radarsfd_core.frame_processing import FrameProcessor
-from radarsfd_core.eval.metrics import score_polar_pair, summarize
+from radarsfd_core.eval.metrics import chamfer_mhd, score_polar_pair, summarize
 from radarsfd_core.eval.real_sample import sample_pairs
 from radarsfd_core.io.datasets.radarhd import load_png
 from radarsfd_ros.densify_node import BEV_QOS, POINTS_QOS
@@ -55,10 +53,6 @@ def _pixel_points(polar: np.ndarray) -> np.ndarray:
     ri, ai = np.nonzero(polar)
     return np.stack([RANGES_M[ri] * np.cos(AZIMUTHS_RAD[ai]), RANGES_M[ri] * np.sin(AZIMUTHS_RAD[ai])], axis=1)
 
-
-def _chamfer(a: np.ndarray, b: np.ndarray) -> float:
-    """Symmetric Chamfer distance: the mean of the two directions' mean nearest-neighbour distances."""
-    return 0.5 * (float(cKDTree(b).query(a)[0].mean()) + float(cKDTree(a).query(b)[0].mean()))
 
 pytestmark = [
     pytest.mark.slow,
@@ -132,7 +126,7 @@ def test_shipped_model_through_the_node_on_real_frames(rclpy_context, tmp_path):
             np.testing.assert_allclose(got, expected.points[:, :2], rtol=0, atol=POSITION_TOLERANCE_M,
                                        err_msg=f"frame {pair.index}: points are not FrameProcessor's")
             # ... and they lie near the real lidar of this real frame
-            chamfers.append(_chamfer(got, _pixel_points(lidar)))
+            chamfers.append(chamfer_mhd(got, _pixel_points(lidar))[0])
             assert chamfers[-1] <= CHAMFER_BOUND_M, (pair.index, chamfers)
             ours.append(score_polar_pair(polar, lidar))
             radar_input.append(score_polar_pair(radar, lidar))
