@@ -41,7 +41,8 @@ def pytest_report_header(config: pytest.Config) -> str:
     """Which precision this run's ``auto`` is, and why (hardware or RADARSFD_PRECISION)."""
     from radarsfd_core.model.precision import PRECISION_ENV, forced_precision, resolve_precision
 
-    why = f"{PRECISION_ENV}={forced_precision()}" if forced_precision() else "the CPU's flags"
+    forced = forced_precision()
+    why = f"{PRECISION_ENV}={forced}" if forced else "the CPU's flags"
     return f"radarsfd precision auto -> {resolve_precision('auto')} ({why})"
 
 

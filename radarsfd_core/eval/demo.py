@@ -283,7 +283,7 @@ def run_demo(
         threads = os.cpu_count() or 1  # ONNX Runtime's default: one intra-op thread per core
     s = processor.settings
     log(f"model {processor.model_name} ({s.steps} step(s) x {s.samples} sample(s)), backend {backend}, "
-        f"precision {precision}, {threads} torch thread(s)")
+        f"precision {precision}, {threads} intra-op thread(s)")
     log("[1/2] real radar: the shipped RadarHD sample through FrameProcessor.densify_bev (the node's heatmap path)")
     t0 = time.perf_counter()
     real = run_real_sample(processor, out / "real_sample", sample_root, every=every, progress=progress)
