@@ -11,7 +11,8 @@ cropped the RadarHD way:
 - ``cfar``         2-D CA-CFAR on the same ADC cube (:func:`radarsfd_core.radar.cfar.cfar_bev`);
 - ``radar_input``  the radar BEV the model sees (``FrameResult.radar_bev``).
 
-Lidar ground truth (RadarHD's ``L_*.png`` recipe): points of the paired scan with x > 0,
+Lidar ground truth (RadarHD's ``L_*.png`` recipe, whose one home is
+:mod:`radarsfd_core.io.datasets.lidar_labels`): points of the paired scan with x > 0,
 ``|z| <= 0.3`` m and planar range ``<= 10.8`` m, in the lidar frame, rasterised onto the 256 x 512
 polar grid. Like RadarHD this assumes radar and lidar share x, y and yaw (the simulator's
 default mounts do; the 10 cm height offset does not enter a BEV).
@@ -43,8 +44,8 @@ from radarsfd_core.eval.plots import plot_frame_grid
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.bag_writer import NodeOutputBagWriter, Storage
 from radarsfd_core.io.bags import bag_typestore, iter_radar_lidar_pairs
+from radarsfd_core.io.datasets.lidar_labels import LIDAR_Z_LIMIT_M, crop_lidar_radarhd, lidar_polar_image
 from radarsfd_core.radar.cfar import cfar_bev
-from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RANGE_MAX_M, points_to_polar_image
 from radarsfd_core.run_conditions import run_conditions
 
 __all__ = [
@@ -59,8 +60,6 @@ __all__ = [
     "replay_bag",
 ]
 
-#: RadarHD keeps lidar points within this height of the lidar, metres
-LIDAR_Z_LIMIT_M = 0.3
 METHODS = ("radarsfd", "cfar", "radar_input")
 #: frames left out of the latency figures (lazy initialisation of the first call)
 WARMUP_FRAMES = 1
@@ -76,20 +75,6 @@ class ReplayResult(NamedTuple):
     frames_path: Path | None  # the picture grid
     bag_path: Path | None  # the output bag, when written
     frames_skipped: int  # paired frames outside the requested range
-
-
-def crop_lidar_radarhd(points_xyz: np.ndarray) -> np.ndarray:
-    """``(N, 3)`` lidar points -> the ``(M, 2)`` xy RadarHD keeps: x > 0, |z| <= 0.3 m, range <= 10.8 m."""
-    pts = np.asarray(points_xyz, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] < 3:
-        raise BagError(f"lidar points: expected an (N, 3) array, got shape {pts.shape}")
-    keep = (pts[:, 0] > 0) & (np.abs(pts[:, 2]) <= LIDAR_Z_LIMIT_M) & (np.hypot(pts[:, 0], pts[:, 1]) <= RANGE_MAX_M)
-    return pts[keep, :2]
-
-
-def lidar_polar_image(points_xyz: np.ndarray) -> np.ndarray:
-    """The lidar ground-truth polar image (uint8 256 x 512, 255 at returns) of one scan."""
-    return points_to_polar_image(crop_lidar_radarhd(points_xyz), N_RANGE, LIDAR_AZ_BINS)
 
 
 def latency_summary(timings: list[dict[str, float]], warmup: int = 0) -> dict[str, dict[str, float]]:

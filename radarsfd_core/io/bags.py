@@ -36,6 +36,7 @@ import bisect
 import logging
 import sqlite3
 import struct
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 from typing import Iterator, NamedTuple, Sequence
@@ -52,15 +53,25 @@ __all__ = [
     "COLORADAR_CUBE_MSG",
     "COLORADAR_CUBE_TYPE",
     "CONFIG_FILENAME",
+    "CONFIG_TOPIC",
+    "RADAR_ADC_TYPES",
     "XWR_RADAR_FRAME_FULL_MSG",
     "XWR_RADAR_FRAME_FULL_TYPE",
     "BagPair",
+    "ResolvedRadarConfig",
+    "bag_read_errors",
     "bag_typestore",
     "cube_from_radar_message",
+    "header_stamp_ns",
     "iter_radar_lidar_pairs",
+    "message_stamp_ns",
+    "open_bag_reader",
+    "resolve_radar_config",
 ]
 
 CONFIG_FILENAME = "radar_config.yaml"
+#: the topic a recording carries its radar config on (``std_msgs/msg/String`` YAML)
+CONFIG_TOPIC = "/radar/config"
 
 XWR_RADAR_FRAME_FULL_TYPE = "xwr_raw_ros/msg/RadarFrameFull"
 #: ConnectedSystemsLab/xwr_raw_ros ``msg/RadarFrameFull.msg``
@@ -103,7 +114,8 @@ int16[] samples
 _IMAGE = "sensor_msgs/msg/Image"
 _CLOUD = "sensor_msgs/msg/PointCloud2"
 _log = logging.getLogger(__name__)
-_RADAR_TYPES = (_IMAGE, XWR_RADAR_FRAME_FULL_TYPE, COLORADAR_CUBE_TYPE, XWR_IQ_TYPE)
+#: the raw-ADC message types :func:`cube_from_radar_message` decodes (``Image``: the 16SC2 carrier)
+RADAR_ADC_TYPES = (_IMAGE, XWR_RADAR_FRAME_FULL_TYPE, COLORADAR_CUBE_TYPE, XWR_IQ_TYPE)
 
 
 class BagPair(NamedTuple):
@@ -134,7 +146,8 @@ def bag_typestore():
 
 
 # -- decoding ---------------------------------------------------------------------------------
-def _stamp_ns(msg) -> int:
+def header_stamp_ns(msg) -> int:
+    """A message's header stamp in nanoseconds (ROS 2 ``nanosec`` or ROS 1 ``nsec``); 0 when unset."""
     stamp = msg.header.stamp
     return int(stamp.sec) * 1_000_000_000 + int(getattr(stamp, "nanosec", getattr(stamp, "nsec", 0)))
 
@@ -193,19 +206,21 @@ def cube_from_radar_message(msg, msgtype: str, config: RadarConfig) -> np.ndarra
         return _cube_from_coloradar(msg, config)
     if msgtype == XWR_IQ_TYPE:
         return cube_from_xwr_iq_msg(msg, config)
-    raise AdcFormatError(f"msgtype: {msgtype!r} is not a supported radar type {list(_RADAR_TYPES)}")
+    raise AdcFormatError(f"msgtype: {msgtype!r} is not a supported radar type {list(RADAR_ADC_TYPES)}")
 
 
 # -- reading ----------------------------------------------------------------------------------
-def _message_stamp(msg, log_ns: int, policy: str, name: str, topic: str) -> int:
-    """Header stamp or log time of one message (:mod:`radarsfd_core.io.stamps`); BagError when neither fits."""
+def message_stamp_ns(msg, log_ns: int, policy: str, name: str, topic: str) -> int:
+    """Header stamp or log time of one message (:mod:`radarsfd_core.io.stamps`); BagError naming bag ``name``
+    and ``topic`` when neither fits."""
     try:
-        return choose_stamp_ns(_stamp_ns(msg), log_ns, policy).ns
+        return choose_stamp_ns(header_stamp_ns(msg), log_ns, policy).ns
     except StampError as exc:
         raise BagError(f"bag {name}: message on {topic!r} logged at {log_ns} ns: {exc}") from None
 
 
-def _bag_errors() -> tuple[type[BaseException], ...]:
+def bag_read_errors() -> tuple[type[BaseException], ...]:
+    """What rosbags and the storage raise on a broken bag: readers catch these and raise one BagError."""
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Reader1Error
     from rosbags.rosbag2 import ReaderError as Reader2Error
@@ -215,26 +230,68 @@ def _bag_errors() -> tuple[type[BaseException], ...]:
             OSError, KeyError, IndexError, ValueError, AssertionError)
 
 
-def _resolve_config(bag: Path, reader, config: RadarConfig | str | Path | None, config_conn) -> RadarConfig:
-    """Explicit config, else the bag's config topic, else ``radar_config.yaml`` in / next to the bag, else
-    the default config (:func:`~radarsfd_core.radar.config.default_radar_config`, the node's default), with a warning."""
+class ResolvedRadarConfig(NamedTuple):
+    """The radar config a bag is decoded with, and where it came from (for manifests and reports)."""
+
+    config: RadarConfig
+    source: str  # "argument" | "topic <name>" | "file <path>" | "default"
+
+
+def resolve_radar_config(bag: Path, reader, config: RadarConfig | str | Path | None,
+                         config_topic: str = CONFIG_TOPIC) -> ResolvedRadarConfig:
+    """Explicit config, else the bag's ``config_topic`` (std_msgs/String YAML), else ``radar_config.yaml`` in /
+    next to the bag, else the default config (:func:`~radarsfd_core.radar.config.default_radar_config`, the
+    node's default), with a warning. Raises ConfigError for a config that does not parse."""
     if isinstance(config, RadarConfig):
-        return config
+        return ResolvedRadarConfig(config, "argument")
     if config is not None:
-        return load_radar_config(config)
+        return ResolvedRadarConfig(load_radar_config(config), "argument")
+    config_conn = next((c for c in reader.connections if c.topic == config_topic and c.msgtype == "std_msgs/msg/String"),
+                       None)
     if config_conn is not None:
         for conn, _, raw in reader.messages(connections=[config_conn]):
-            return radar_config_from_yaml(reader.deserialize(raw, conn.msgtype).data)
+            return ResolvedRadarConfig(radar_config_from_yaml(reader.deserialize(raw, conn.msgtype).data),
+                                       f"topic {config_topic}")
     for candidate in (bag / CONFIG_FILENAME, bag.parent / CONFIG_FILENAME):
         if candidate.is_file():
-            return load_radar_config(candidate)
+            return ResolvedRadarConfig(load_radar_config(candidate), f"file {candidate}")
     default = default_radar_config()
     _log.warning(
         "bag %s: no radar config recorded; using the default %s (the densify node's default too). "
-        "Pass config=... (bag_replay --radar-config), record a std_msgs/String YAML topic, or put %s beside the bag",
+        "Pass config=... (--radar-config), record a std_msgs/String YAML topic, or put %s beside the bag",
         bag, default.name, CONFIG_FILENAME,
     )
-    return default
+    return ResolvedRadarConfig(default, "default")
+
+
+@contextmanager
+def open_bag_reader(paths: Sequence[Path], name: str | None = None):
+    """An open rosbags ``AnyReader`` (with :func:`bag_typestore`) over ``paths``; every failure to open, read or
+    close becomes one BagError naming the bag (``name``, default the paths)."""
+    from rosbags.highlevel import AnyReader
+
+    paths = [Path(p) for p in paths]
+    name = name or ", ".join(str(p) for p in paths)
+    for p in paths:
+        if not p.exists():
+            raise BagError(f"bag {p}: no such file or directory")
+    errors = bag_read_errors()
+    try:
+        reader = AnyReader(paths, default_typestore=bag_typestore())
+        reader.open()
+    except errors as exc:
+        raise BagError(f"bag {name}: cannot open: {exc}") from None
+    try:
+        yield reader
+    except errors as exc:
+        if isinstance(exc, BagError):
+            raise
+        raise BagError(f"bag {name}: cannot read: {type(exc).__name__}: {exc}") from None
+    finally:
+        try:
+            reader.close()
+        except errors:
+            pass
 
 
 def iter_radar_lidar_pairs(
@@ -254,8 +311,6 @@ def iter_radar_lidar_pairs(
     ``stamp_source`` (:mod:`radarsfd_core.io.stamps`) picks header stamp or log time per message.
     Raises :class:`BagError` for every problem with the bag.
     """
-    from rosbags.highlevel import AnyReader
-
     paths = [Path(p) for p in ([bag_path] if isinstance(bag_path, (str, Path)) else bag_path)]
     name = ", ".join(str(p) for p in paths)
     if not tolerance_s >= 0:
@@ -264,27 +319,9 @@ def iter_radar_lidar_pairs(
         check_stamp_policy(stamp_source)
     except ConfigError as exc:
         raise BagError(str(exc)) from None
-    for p in paths:
-        if not p.exists():
-            raise BagError(f"bag {p}: no such file or directory")
-    errors = _bag_errors()
-    try:
-        reader = AnyReader(paths, default_typestore=bag_typestore())
-        reader.open()
-    except errors as exc:
-        raise BagError(f"bag {name}: cannot open: {exc}") from None
-    try:
+    with open_bag_reader(paths, name) as reader:
         yield from _pairs(reader, paths[0], name, radar_topic, lidar_topic, tolerance_s, config, config_topic,
                           stamp_source)
-    except errors as exc:
-        if isinstance(exc, BagError):
-            raise
-        raise BagError(f"bag {name}: cannot read: {type(exc).__name__}: {exc}") from None
-    finally:
-        try:
-            reader.close()
-        except errors:
-            pass
 
 
 def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tolerance_s: float, config, config_topic,
@@ -297,14 +334,13 @@ def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tol
             raise BagError(f"bag {name}: no {what} topic {topic!r}; topics: {sorted(by_topic)}")
     radar_conns = by_topic[radar_topic]
     for conn in radar_conns:
-        if conn.msgtype not in _RADAR_TYPES:
-            raise BagError(f"bag {name}: radar topic {radar_topic!r} has type {conn.msgtype!r}; supported: {list(_RADAR_TYPES)}")
+        if conn.msgtype not in RADAR_ADC_TYPES:
+            raise BagError(f"bag {name}: radar topic {radar_topic!r} has type {conn.msgtype!r}; supported: {list(RADAR_ADC_TYPES)}")
     for conn in by_topic[lidar_topic]:
         if conn.msgtype != _CLOUD:
             raise BagError(f"bag {name}: lidar topic {lidar_topic!r} has type {conn.msgtype!r}; expected {_CLOUD}")
-    config_conn = next((c for c in by_topic.get(config_topic, []) if c.msgtype == "std_msgs/msg/String"), None)
     try:
-        cfg = _resolve_config(bag, reader, config, config_conn)
+        cfg = resolve_radar_config(bag, reader, config, config_topic).config
     except ConfigError as exc:
         raise BagError(f"bag {name}: radar config: {exc}") from None
 
@@ -316,7 +352,7 @@ def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tol
             points = lidar_xyz_from_cloud_msg(msg)
         except MessageFormatError as exc:
             raise BagError(f"bag {name}: lidar message on {lidar_topic!r}: {exc}") from None
-        scans.append((_message_stamp(msg, log_ns, stamp_source, name, lidar_topic), points, str(msg.header.frame_id)))
+        scans.append((message_stamp_ns(msg, log_ns, stamp_source, name, lidar_topic), points, str(msg.header.frame_id)))
     scans.sort(key=lambda s: s[0])
     stamps = [s[0] for s in scans]
     tol_ns = int(round(tolerance_s * 1e9))
@@ -324,7 +360,7 @@ def _pairs(reader, bag: Path, name: str, radar_topic: str, lidar_topic: str, tol
     # Pass 2: stream radar frames.
     for conn, log_ns, raw in reader.messages(connections=radar_conns):
         msg = reader.deserialize(raw, conn.msgtype)
-        stamp = _message_stamp(msg, log_ns, stamp_source, name, radar_topic)
+        stamp = message_stamp_ns(msg, log_ns, stamp_source, name, radar_topic)
         try:
             cube = cube_from_radar_message(msg, conn.msgtype, cfg)
         except (AdcFormatError, ConfigError) as exc:

@@ -2,9 +2,11 @@
 
 One file holds ``radar`` uint8 ``(N, 256, 64)`` and ``lidar`` uint8 ``(N, 256, 512)`` (or single
 2-D images), the same images RadarHD writes as ``R_*.png`` / ``L_*.png``: simulated recordings
-(:mod:`radarsfd_core.sim.pairs`) and bag-derived pairs use it, for training (``data.source: npz``,
-``data.sim_pairs``) and for ``radarsfd evaluate --pairs``. Arrays are read with
-``allow_pickle=False``, so a file can hold nothing but arrays.
+(:mod:`radarsfd_core.sim.pairs`) and bag-derived pairs (:mod:`radarsfd_core.io.datasets.bag_pairs`)
+use it, for training (``data.source: npz``, ``data.sim_pairs``) and for ``radarsfd evaluate --pairs``.
+Optionally ``stamps_ns`` int64 ``(N,)``: each pair's radar stamp (bag-derived pairs carry it, so a
+pair can be traced back to its moment in the recording); files without it read the same.
+Arrays are read with ``allow_pickle=False``, so a file can hold nothing but arrays.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from radarsfd_core.errors import DatasetError
 from radarsfd_core.radar.geometry import LIDAR_AZ_BINS, N_RANGE, RADAR_AZ_BINS
 
 __all__ = ["LIDAR_SHAPE", "RADAR_SHAPE", "PairFrame", "count_pairs", "list_pair_files", "list_pair_frames",
-           "read_pair_file", "write_pair_file"]
+           "read_pair_file", "read_pair_stamps", "write_pair_file"]
 
 RADAR_SHAPE = (N_RANGE, RADAR_AZ_BINS)
 LIDAR_SHAPE = (N_RANGE, LIDAR_AZ_BINS)
@@ -32,16 +34,32 @@ class PairFrame(NamedTuple):
     path: Path
 
 
-def write_pair_file(path: str | Path, radar: np.ndarray, lidar: np.ndarray) -> Path:
-    """Write ``radar`` (N, 256, 64) and ``lidar`` (N, 256, 512) uint8 stacks, checked, compressed."""
+def write_pair_file(path: str | Path, radar: np.ndarray, lidar: np.ndarray, stamps_ns: np.ndarray | None = None) -> Path:
+    """Write ``radar`` (N, 256, 64) and ``lidar`` (N, 256, 512) uint8 stacks, checked, compressed;
+    ``stamps_ns`` (N,) integer stamps are stored as int64 when given."""
     radar, lidar = np.asarray(radar), np.asarray(lidar)
     _check_stack(radar, RADAR_SHAPE, "radar", path)
     _check_stack(lidar, LIDAR_SHAPE, "lidar", path)
     if len(radar) != len(lidar):
         raise DatasetError(f"{path}: {len(radar)} radar images but {len(lidar)} lidar images")
+    arrays = {"radar": radar, "lidar": lidar}
+    if stamps_ns is not None:
+        stamps = np.asarray(stamps_ns)
+        if stamps.shape != (len(radar),) or (stamps.size and stamps.dtype.kind not in "iu"):
+            raise DatasetError(f"{path}: stamps_ns must be {len(radar)} integers (one per pair), got {stamps.dtype} {stamps.shape}")
+        arrays["stamps_ns"] = stamps.astype(np.int64)
     path = Path(path)
-    np.savez_compressed(path, radar=radar, lidar=lidar)
+    np.savez_compressed(path, **arrays)
     return path
+
+
+def read_pair_stamps(path: str | Path) -> np.ndarray | None:
+    """The int64 ``stamps_ns`` of a pair file, or None when the file has none (simulated pairs, older files)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return z["stamps_ns"].astype(np.int64) if "stamps_ns" in z.files else None
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path}: cannot read npz ({err})") from None
 
 
 def read_pair_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
