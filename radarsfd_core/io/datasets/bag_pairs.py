@@ -75,7 +75,7 @@ from radarsfd_core.io.bags import (
     open_bag_reader,
     resolve_radar_config,
 )
-from radarsfd_core.io.datasets.lidar_labels import lidar_polar_image
+from radarsfd_core.io.datasets.lidar_labels import lidar_image_in_radar_frame
 from radarsfd_core.io.datasets.pair_files import LIDAR_SHAPE, write_pair_file
 from radarsfd_core.io.messages import BEV_ENCODINGS, bev_from_image_msg, lidar_xyz_from_cloud_msg
 from radarsfd_core.io.stamps import check_stamp_policy
@@ -456,13 +456,13 @@ def _read_scans(reader, name: str, topic: _Topic, transform: LidarTransform, tol
             raise BagError(f"bag {name}: lidar frame changes from {transform.lidar_frame!r} to "
                            f"{msg.header.frame_id!r} at message {order.count - 1} on {topic.name!r}")
         try:
-            points = transform_points(transform.matrix, _lidar_points(msg, conn.msgtype))
+            points = _lidar_points(msg, conn.msgtype)
         except MessageFormatError as exc:
             raise BagError(f"bag {name}: lidar message on {topic.name!r}: {exc}") from None
         if z_median is None and len(points):
             z_median = float(np.median(points[:, 2]))
         stamps.append(stamp)
-        packed.append(np.packbits(lidar_polar_image(points).reshape(-1) > 0))
+        packed.append(np.packbits(lidar_image_in_radar_frame(points, transform.matrix).reshape(-1) > 0))
     if not stamps:
         raise BagError(f"bag {name}: lidar topic {topic.name!r} has no messages")
     order_idx = np.argsort(np.asarray(stamps, dtype=np.int64), kind="stable")

@@ -43,7 +43,8 @@ S = 1_000_000_000
 
 # -- the independent reference ----------------------------------------------------------------
 def reference_lidar_image(points_radar: np.ndarray) -> np.ndarray:
-    """RadarHD's L_*.png from points in the radar frame, written out here.
+    """RadarHD's L_*.png from points with x, y in the radar frame and z their height in the LIDAR's
+    frame (RadarHD's height band is the lidar's own), written out here.
 
     Keep x > 0, |z| <= 0.3 m, planar range <= 10.8 m. Grid: 256 range rows at linspace(0, 10.8),
     512 azimuth columns at linspace(-90, 90) degrees; a value goes to the first grid line that is
@@ -202,7 +203,8 @@ def test_adc_bag_through_a_tf_static_chain_gives_radarhd_images(tmp_path):
             continue
         # velodyne -> base_link: yaw +90 (x, y) -> (-y, x), then + (0.3, 0.5, 0.25); base_link -> radar: - (0.1, 0, 0.2)
         p = pts.astype(np.float64)
-        in_radar = np.column_stack([-p[:, 1] + 0.2, p[:, 0] + 0.5, p[:, 2] + 0.05])
+        # the height band stays the lidar's: z is the lidar-frame height
+        in_radar = np.column_stack([-p[:, 1] + 0.2, p[:, 0] + 0.5, p[:, 2]])
         part, radar, lidar = found[stamp]
         np.testing.assert_array_equal(lidar, reference_lidar_image(in_radar))
         np.testing.assert_array_equal(radar, radar_bev(cube, SMALL))
