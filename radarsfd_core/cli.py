@@ -27,6 +27,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
                   "write simulated radar BEV / lidar label pairs (domain-randomised) as pair files"),
     "pairs-from-bag": ("radarsfd_core.commands.pairs_from_bag",
                        "radar + lidar bags of your own recording -> training pairs, held-out part split by time"),
+    "finetune": ("radarsfd_core.commands.finetune",
+                 "adapt a model to your own pairs on a CPU: trained, calibrated, exported, with a model card"),
     "build-demo-sample": ("radarsfd_core.commands.build_demo_sample", "rebuild the shipped RadarHD sample from a RadarHD clone"),
     "train-autoencoder": ("radarsfd_core.commands.train_autoencoder", "train the BEV autoencoder"),
     "train": ("radarsfd_core.commands.train", "train the latent diffusion denoiser"),
@@ -48,7 +50,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 #: how ``radarsfd --help`` lists the subcommands: by what the person running them is doing
 COMMAND_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("run and score a model", ("demo", "evaluate", "bag-replay", "export")),
-    ("make data", ("simulate", "sim-pairs", "pairs-from-bag", "build-demo-sample")),
+    ("adapt a model to your room and radar (docs/adapt.md)", ("pairs-from-bag", "finetune")),
+    ("make data", ("simulate", "sim-pairs", "build-demo-sample")),
     ("train and calibrate a model (docs/training.md)",
      ("train-autoencoder", "train", "train-decoder", "train-radar-encoder", "distill-unet", "distill-targets",
       "interpolate-unet", "calibrate-threshold", "calibrate-confidence")),

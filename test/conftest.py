@@ -62,3 +62,46 @@ def real_adc_dir() -> Path:
     if not (root / "adc_data.bin").is_file():
         pytest.skip(f"real ADC capture not found at {root} (set RADARSFD_REAL_ADC)")
     return root
+
+
+# -- a user's recording and the model fine-tuned on it (radarsfd pairs-from-bag, radarsfd finetune) ------
+#: a fine-tune recipe for tests: the shipped one, on few pairs and few steps
+FINETUNE_TEST_STEPS = 12
+
+
+@pytest.fixture(scope="session")
+def user_pairs(tmp_path_factory) -> Path:
+    """A simulated 3 s recording of an unseen-family room as pairs-from-bag makes it: 0.5 s stretches,
+    the 3rd held out, a 0.1 s guard gap."""
+    from radarsfd_core.io.datasets.bag_pairs import pairs_from_bags
+    from radarsfd_core.sim.recording import write_simulated_bag
+
+    root = tmp_path_factory.mktemp("user_recording")
+    write_simulated_bag(root / "hall_bag", 60, seed=3, family="hall")
+    return pairs_from_bags([root / "hall_bag"], root / "pairs", stretch_s=0.5, gap_s=0.1, progress=False).out
+
+
+@pytest.fixture(scope="session")
+def finetune_test_recipe(tmp_path_factory) -> Path:
+    from radarsfd_core.training.finetune import FINETUNE_RECIPE
+
+    path = tmp_path_factory.mktemp("recipes") / "finetune_test.yaml"
+    path.write_text(f"base: {FINETUNE_RECIPE}\n"
+                    "data: {max_train_pairs: 24, max_val_frames: 6, val_every: 2}\n"
+                    "training: {val_every_steps: 4, checkpoint_every_steps: 3, warmup_steps: 2, batch_size: 4}\n")
+    return path
+
+
+@pytest.fixture(scope="session")
+def finetuned_model(user_pairs, finetune_test_recipe, tmp_path_factory):
+    """The shipped model fine-tuned on ``user_pairs`` for FINETUNE_TEST_STEPS steps, one thread."""
+    from radarsfd_core.training.finetune import finetune
+
+    out = tmp_path_factory.mktemp("tuned") / "hall-tuned"
+    return finetune(user_pairs, out, minutes=10, max_steps=FINETUNE_TEST_STEPS, threads=1, progress=False,
+                    recipe=finetune_test_recipe)
+
+
+@pytest.fixture(scope="session")
+def finetune_test_steps() -> int:
+    return FINETUNE_TEST_STEPS

@@ -16,6 +16,9 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", type=Path, required=True, help="model directory (pipeline_config.json is updated with --write)")
     parser.add_argument("--radarhd", type=Path, default=None, help="RadarHD clone root (default: $RADARSFD_RADARHD or ../shared/radarhd)")
+    parser.add_argument("--pairs", type=Path, default=None,
+                        help="calibrate on this folder of pair files (a recording's held-out part, radarsfd pairs-from-bag) "
+                             "instead of RadarHD's validation trajectories")
     parser.add_argument("--every", type=int, default=10, help="every N-th validation frame")
     parser.add_argument("--steps", type=int, default=None, help="sampling steps (default: the model's)")
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K (default: the model's)")
@@ -33,6 +36,6 @@ def run(args: argparse.Namespace) -> int:
 
     result = calibrate_confidence(args.model, args.radarhd, args.every, args.steps, args.samples, args.seed,
                                   radius_m=args.radius, write=args.write, progress=not args.no_progress,
-                                  range_bands=args.range_bands)
+                                  range_bands=args.range_bands, pairs=args.pairs)
     print(format_confidence_calibration(result))
     return 0

@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--far-thresholds", default=None,
                         help="comma-separated thresholds at 10.8 m: also try each ramp from a --thresholds value at "
                              "0 m up to one of these (for the setting calibrated)")
+    parser.add_argument("--pairs", type=Path, default=None,
+                        help="calibrate on this folder of pair files (a recording's held-out part, radarsfd pairs-from-bag) "
+                             "instead of RadarHD's validation trajectories")
     parser.add_argument("--every", type=int, default=10, help="every N-th validation frame")
     parser.add_argument("--steps", type=int, default=None, help="sampling steps to calibrate (default: the model's)")
     parser.add_argument("--samples", type=int, default=None, help="ensemble size K to calibrate (default: the model's)")
@@ -42,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     far_thresholds = None if args.far_thresholds is None else _numbers("--far-thresholds", args.far_thresholds)
     result = calibrate_point_threshold(args.model, args.radarhd, thresholds, every=args.every, write=args.write,
                                        progress=not args.no_progress, steps=args.steps, samples=args.samples,
-                                       seed=args.seed, criterion=args.criterion, far_thresholds=far_thresholds)
+                                       seed=args.seed, criterion=args.criterion, far_thresholds=far_thresholds,
+                                       pairs=args.pairs)
     print(format_calibration(result))
     return 0
 

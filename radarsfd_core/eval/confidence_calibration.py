@@ -98,11 +98,13 @@ def _map_entry(value_map: tuple[list[float], list[float]], radius_m: float, edge
 def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None = None, every: int = 10,
                          steps: int | None = None, samples: int | None = None, seed: int = 0, bins: int = DEFAULT_BINS,
                          radius_m: float = DEFAULT_RADIUS_M, write: bool = False,
-                         progress: bool = True, range_bands: int = 0) -> ConfidenceCalibration:
+                         progress: bool = True, range_bands: int = 0,
+                         pairs: str | Path | None = None) -> ConfidenceCalibration:
     """Fit, cross-check and optionally store the confidence map of one sampling setting (module docstring).
 
     ``range_bands`` > 0 also fits one map per band of that many equal range bands (0-10.8 m) and
-    stores them with the value map; 0 fits the value map alone.
+    stores them with the value map; 0 fits the value map alone. ``pairs``: fit on this folder of
+    pair files instead of RadarHD's validation trajectories (``validation_outputs``).
     """
     from radarsfd_core.eval.threshold_calibration import validation_outputs
     from radarsfd_core.frame_processing import FrameProcessor
@@ -118,7 +120,7 @@ def calibrate_confidence(model_dir: str | Path, radarhd_root: str | Path | None 
     processor = FrameProcessor(model_dir, steps=steps, samples=samples, seed=seed)
     s = processor.settings
     threshold = point_threshold_rows(s.point_threshold, s.point_threshold_far)  # the points the setting publishes
-    outputs = validation_outputs(processor, radarhd_root, every, progress)
+    outputs = validation_outputs(processor, radarhd_root, every, progress, pairs)
     per_traj: dict[int, list[tuple[np.ndarray, ...]]] = {}
     for bev, spread, lidar, traj in zip(outputs.bevs, outputs.spreads, outputs.lidars, outputs.frame_trajs):
         per_traj.setdefault(traj, []).append(point_confidence_hits(bev, spread, threshold, lidar, radius_m, with_rows=True))

@@ -73,29 +73,58 @@ class ValidationOutputs(NamedTuple):
 
 
 def validation_outputs(processor: "FrameProcessor", radarhd_root: str | Path | None = None, every: int = 10,
-                       progress: bool = True) -> ValidationOutputs:
+                       progress: bool = True, pairs: str | Path | None = None) -> ValidationOutputs:
     """Densify every ``every``-th frame of the validation trajectories with ``processor``'s settings.
 
     The validation trajectories are held-out *training* trajectories (``train_val_trajectories``),
-    never test ones: every choice made from these outputs stays off the test split.
+    never test ones: every choice made from these outputs stays off the test split. ``pairs``: a
+    folder of pair files instead (a user's held-out stretches, ``radarsfd pairs-from-bag``); each file
+    is one trajectory, numbered in file order, and a folder of one file is cut into its two halves in
+    time, so the confidence fit still has two parts to cross-check.
     """
     from tqdm import tqdm
 
-    from radarsfd_core.io.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
-
     if every < 1:
         raise ConfigError(f"every: expected >= 1, got {every}")
+    if pairs is not None:
+        return _pair_file_outputs(processor, Path(pairs), every, progress)
+    from radarsfd_core.io.datasets.radarhd import default_radarhd_root, list_pairs, load_png, train_val_trajectories
+
     root = Path(radarhd_root) if radarhd_root is not None else default_radarhd_root()
     _, val_trajs = train_val_trajectories(root)
-    pairs = list_pairs(root, "train", trajs=val_trajs, every=every)
+    frames = list_pairs(root, "train", trajs=val_trajs, every=every)
     out = ValidationOutputs([], [], [], [], list(val_trajs), [])
-    for pair in tqdm(pairs, desc="validation frames", unit="frame", disable=not progress):
+    for pair in tqdm(frames, desc="validation frames", unit="frame", disable=not progress):
         result = processor.densify_bev(load_png(pair.radar_path))
         out.bevs.append(result.bev)
         out.spreads.append(result.spread)
         out.inference_ms.append(result.timings.inference_ms)
         out.lidars.append(load_png(pair.lidar_path))
         out.frame_trajs.append(int(pair.traj))
+    return out
+
+
+def _pair_file_outputs(processor: "FrameProcessor", folder: Path, every: int, progress: bool) -> ValidationOutputs:
+    """:func:`validation_outputs` on the pair files of ``folder``."""
+    from tqdm import tqdm
+
+    from radarsfd_core.io.datasets.pair_files import list_pair_files, read_pair_file
+
+    files = list_pair_files(folder, "validation pairs")
+    out = ValidationOutputs([], [], [], [], list(range(len(files))), [])
+    for number, path in enumerate(tqdm(files, desc="validation files", unit="file", disable=not progress)):
+        radars, lidars = read_pair_file(path)
+        for i in range(0, len(radars), every):
+            result = processor.densify_bev(radars[i])
+            out.bevs.append(result.bev)
+            out.spreads.append(result.spread)
+            out.inference_ms.append(result.timings.inference_ms)
+            out.lidars.append(lidars[i])
+            out.frame_trajs.append(number)
+    if len(files) == 1 and len(out.bevs) >= 2:  # one stretch: its two halves in time
+        half = len(out.bevs) // 2
+        out.frame_trajs[:] = [0] * half + [1] * (len(out.bevs) - half)
+        out.val_trajs[:] = [0, 1]
     return out
 
 
@@ -183,10 +212,12 @@ def calibrate_point_threshold(
     seed: int = 0,
     criterion: str = "cd",
     far_thresholds: Sequence[float] | None = None,
+    pairs: str | Path | None = None,
 ) -> ThresholdCalibration:
     """Sweep ``thresholds`` on the validation frames of ``radarhd_root`` (module docstring).
 
     ``far_thresholds``: also sweep the ramps from each threshold up to each of these.
+    ``pairs``: calibrate on this folder of pair files instead (:func:`validation_outputs`).
 
     ``steps`` / ``samples``: the sampling setting to calibrate (default: the model's). ``write``
     stores the model's default setting's threshold as ``point_threshold`` (ramp: and
@@ -209,7 +240,7 @@ def calibrate_point_threshold(
     ramps = ramp_candidates(candidates, fars)
     if fars and not ramps:
         raise ConfigError(f"far_thresholds: none of {fars} is above a threshold of {candidates}: no ramp rises")
-    outputs = validation_outputs(processor, radarhd_root, every, progress)
+    outputs = validation_outputs(processor, radarhd_root, every, progress, pairs)
     sweep: dict[str, Any] = score_thresholds(outputs.bevs, outputs.lidars, candidates)
     per_ramp = score_ramps(outputs.bevs, outputs.lidars, ramps, progress) if ramps else {}
     frames, val_trajs = len(outputs.bevs), outputs.val_trajs
@@ -225,6 +256,7 @@ def calibrate_point_threshold(
         config = load_pipeline_config(processor.model_dir)
         key = setting_key(processor.settings.steps, processor.settings.samples)
         record = {"frames": frames, "val_trajs": list(val_trajs), "every": every, "criterion": criterion,
+                  **({} if pairs is None else {"pairs": Path(pairs).name}),
                   "per_threshold": {str(k): v for k, v in sweep["per_threshold"].items()},
                   "chosen_per_trajectory": {str(k): v for k, v in per_trajectory.items()}}
         if per_ramp:

@@ -27,7 +27,7 @@ from radarsfd_core.errors import ConfigError, DatasetError
 from radarsfd_core.io.datasets.pair_files import LIDAR_SHAPE, RADAR_SHAPE, count_pairs, list_pair_files, read_pair_file
 
 __all__ = ["BevDataset", "LatentPairDataset", "PairSource", "lidar_to_target", "make_sources", "with_mirrors",
-           "with_sim_pairs", "with_teacher_targets"]
+           "with_radarhd_pairs", "with_sim_pairs", "with_teacher_targets"]
 
 
 class PairRef(NamedTuple):
@@ -123,19 +123,28 @@ def make_sources(data_cfg: dict[str, Any]) -> tuple[PairSource, PairSource]:
             raise ConfigError("data.npz_dir: required when data.source is 'npz'")
         per_file = _npz_refs(Path(data_cfg["npz_dir"]))
         names = sorted(per_file)
-        rng = np.random.default_rng(int(data_cfg["split_seed"]))
-        n_val = max(1, math.ceil(data_cfg["val_fraction"] * len(names))) if len(names) > 1 else 0
-        val_names = set(rng.choice(names, size=n_val, replace=False).tolist()) if n_val else set()
-        tr = [r for n in names if n not in val_names for r in per_file[n] if r.index % every == 0]
-        va = [r for n in names if n in val_names for r in per_file[n] if r.index % val_every == 0]
-        if not va:  # a single file: hold out its last 15 %
-            cut = int(len(tr) * (1 - data_cfg["val_fraction"]))
-            tr, va = tr[:cut], tr[cut:]
+        if data_cfg.get("val_npz_dir"):  # a held-out part of its own (radarsfd pairs-from-bag's heldout/)
+            held = _npz_refs(Path(data_cfg["val_npz_dir"]), "data.val_npz_dir", prefix="heldout/")
+            tr = [r for n in names for r in per_file[n] if r.index % every == 0]
+            va = [r for n in sorted(held) for r in held[n] if r.index % val_every == 0]
+        else:
+            rng = np.random.default_rng(int(data_cfg["split_seed"]))
+            n_val = max(1, math.ceil(data_cfg["val_fraction"] * len(names))) if len(names) > 1 else 0
+            val_names = set(rng.choice(names, size=n_val, replace=False).tolist()) if n_val else set()
+            tr = [r for n in names if n not in val_names for r in per_file[n] if r.index % every == 0]
+            va = [r for n in names if n in val_names for r in per_file[n] if r.index % val_every == 0]
+            if not va:  # a single file: hold out its last 15 %
+                cut = int(len(tr) * (1 - data_cfg["val_fraction"]))
+                tr, va = tr[:cut], tr[cut:]
         train, val = PairSource(tr, "npz"), PairSource(va, "npz")
     else:
         raise ConfigError(f"data.source: expected 'radarhd' or 'npz', got {source!r}")
     train = train.subset(_evenly(len(train), data_cfg.get("max_train_pairs")))
     val = val.subset(_evenly(len(val), data_cfg.get("max_val_frames")))
+    if data_cfg.get("radarhd_share"):
+        if source != "npz":
+            raise ConfigError("data.radarhd_share: mixes RadarHD pairs into data.source 'npz' only")
+        train = with_radarhd_pairs(train, data_cfg.get("root"), data_cfg["radarhd_share"], data_cfg["split_seed"])
     if data_cfg.get("teacher_targets"):
         train = with_teacher_targets(train, Path(data_cfg["teacher_targets"]))
     if data_cfg.get("sim_pairs"):
@@ -175,6 +184,27 @@ def with_sim_pairs(source: PairSource, folder: Path, fraction: float) -> PairSou
                            f"simulated pairs, {folder} has {len(sim)}; write more with radarsfd sim-pairs")
     picked = [sim[i] for i in _evenly(len(sim), wanted)]
     return PairSource(source.refs + picked, f"{source.kind}+sim")
+
+
+def with_radarhd_pairs(source: PairSource, root: str | Path | None, share: float, split_seed: int = 0) -> PairSource:
+    """``source`` plus RadarHD training pairs making up ``share`` of the result, evenly spaced over
+    RadarHD's training trajectories (never its validation or test ones): a fine-tune on a user's
+    recording keeps seeing the data the model was made on, so it does not forget it. Names gain
+    ``radarhd/``."""
+    from radarsfd_core.io.datasets import radarhd
+
+    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0 < share < 1:
+        raise ConfigError(f"data.radarhd_share: expected a number strictly between 0 and 1, got {share!r}")
+    root = Path(root) if root else radarhd.default_radarhd_root()
+    train_trajs, _ = radarhd.train_val_trajectories(root, seed=split_seed)
+    pairs = radarhd.list_pairs(root, "train", trajs=train_trajs)
+    wanted = int(round(len(source) * share / (1.0 - share)))
+    if wanted > len(pairs):
+        raise DatasetError(f"data.radarhd_share: {share} of {len(source)} pairs needs {wanted} RadarHD pairs, "
+                           f"{root} has {len(pairs)}")
+    picked = [pairs[i] for i in _evenly(len(pairs), wanted)]
+    refs = [PairRef(f"radarhd/{p.traj}_{p.index}", str(p.radar_path), str(p.lidar_path), p.index) for p in picked]
+    return PairSource(source.refs + refs, f"{source.kind}+radarhd")
 
 
 def with_mirrors(source: PairSource) -> PairSource:

@@ -68,9 +68,10 @@ class DenoiserObjective:
     """Steps 1-5 of the module docstring: the training loss of one batch (no optimiser)."""
 
     def __init__(self, cfg: dict[str, Any], ddpm, vae: nn.Module, pixel: PixelLoss | None, autocast,
-                 memory_format=torch.contiguous_format):
+                 memory_format=torch.contiguous_format, decoder: nn.Module | None = None):
         model_settings, settings = cfg["model"], cfg["training"]
         self.ddpm, self.vae, self.pixel, self.autocast, self.memory_format = ddpm, vae, pixel, autocast, memory_format
+        self.decoder = decoder  # the pixel loss decodes with it (a model's cheaper decoder), else with the vae's
         self.num_train_timesteps = int(ddpm.config.num_train_timesteps)
         regressor = model_settings["mode"] == "regressor"
         self.one_step_fraction = 1.0 if regressor else float(settings["one_step_fraction"])
@@ -128,7 +129,8 @@ class DenoiserObjective:
             else:
                 h, w, top, left = x0.shape[2], x0.shape[3], 0, 0
             with self.autocast():
-                image = decode_latent(self.vae, x0[:, :, top:top + h, left:left + w].contiguous(memory_format=memory_format))
+                image = decode_latent(self.vae, x0[:, :, top:top + h, left:left + w].contiguous(memory_format=memory_format),
+                                      self.decoder)
             target = lidar[..., 8 * top:8 * (top + h), 8 * left:8 * (left + w)].to(device)  # [B,1,8h,8w]
             pixel_loss, terms = self.pixel(image, target)
             loss = loss + pixel_loss
