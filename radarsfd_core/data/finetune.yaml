@@ -9,7 +9,11 @@ data:
   every: 1
   val_every: 5               # held-out frames validated: every 5th (4 Hz of a 20 Hz recording)
   max_val_frames: 160
-  max_train_pairs: 1200      # evenly spaced over the recording: neighbouring 20 Hz frames are near copies
+  max_train_pairs: 600       # evenly spaced over the recording (every 2.5th frame of 2 min at 20 Hz): neighbouring
+                             # frames are near copies, and the latent cache of each pair and its mirror is paid
+                             # out of the budget (about 10 pairs a second on 2 cores)
+  mirror: true               # and each pair's left-right mirror: a few minutes of one building overfit within
+                             # a few hundred steps without it (docs/adapt.md, "How the recipe was chosen")
   lidar_target: binary
 latent_cache:
   enabled: true
@@ -30,7 +34,7 @@ schedule:
   timestep_spacing: trailing
 training:
   batch_size: 8
-  lr: 1.0e-4
+  lr: 3.0e-4
   warmup_steps: 50
   max_steps: 1000000         # the wall-time budget (--minutes) ends the run
   one_step_fraction: 1.0     # the model runs one step from x_T = 0: train exactly that input
@@ -39,19 +43,17 @@ training:
   ema_decay: 0.99            # short runs: an EMA that follows within ~100 steps
   grad_clip: 1.0
   autocast: none             # float32: bf16 autocast gains nothing on most CPUs for a 2 M U-Net
-  val_every_steps: 250
-  checkpoint_every_steps: 250
+  val_every_steps: 200        # the best held-out step is kept: validation is cheap (~160 frames)
+  checkpoint_every_steps: 200
   keep_checkpoints: 1
 pixel_loss:
-  weight: 1.0
-  l1: 1.0
-  pos_weight: 5.0
-  dice: 0.5
+  weight: 0.0                # latent MSE only: twice the steps a minute, and it adapted faster than with the
+                             # pixel loss in the same minutes (docs/adapt.md)
 inference:
   num_inference_steps: 1
   ensemble_size: 1
   init_noise: zero
 validation:
-  thresholds: [0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+  thresholds: [0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
   batch_size: 8
   criterion: cd+mhd

@@ -4,8 +4,8 @@ The input is a folder from ``radarsfd pairs-from-bag`` (``train/`` and ``heldout
 time). What adapts best in a short CPU budget is the U-Net alone: the frozen autoencoder defines the
 latent space every part shares, and the model's cheaper radar encoder and decoder keep working in it.
 So the U-Net is trained (:data:`FINETUNE_RECIPE`) exactly on the path the model runs: the radar latent
-comes from the model's own radar encoder, the pixel loss decodes with its own decoder, and every
-validation runs the whole model on the held-out part. Then, in order:
+comes from the model's own radar encoder, a pixel loss (when a recipe turns it on) decodes with its own
+decoder, and every validation runs the whole model on the held-out part. Then, in order:
 
 1. the best U-Net (by held-out CD + MHD) goes into a copy of the model's directory, and its ONNX graphs
    are exported and self-tested (the node's default backend), so what follows fits what the node runs;
@@ -51,7 +51,7 @@ DEFAULT_RADARHD_SHARE = 0.25
 #: the held-out scoring and calibration look at every n-th held-out frame
 HELDOUT_EVERY = 2
 #: threshold candidates fitted on the held-out part: constants and the far ends of ramps
-CALIBRATION_THRESHOLDS = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+CALIBRATION_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 CALIBRATION_FAR_THRESHOLDS = (0.3, 0.5, 0.7, 0.9)
 
 
