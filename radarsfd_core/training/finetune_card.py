@@ -26,6 +26,11 @@ def _table(methods: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
+def _bag_name(bag: Any) -> str:
+    """A manifest's bag entry (a dict with its name, or a plain path) as the card shows it."""
+    return str(bag.get("name", bag.get("path"))) if isinstance(bag, dict) else Path(str(bag)).name
+
+
 def write_finetune_card(model_dir: str | Path, report: dict[str, Any]) -> Path:
     """Write ``MODEL_DIR/README.md`` from ``report`` (the dict :func:`~.finetune.finetune` returns)."""
     model_dir = Path(model_dir)
@@ -45,17 +50,18 @@ def write_finetune_card(model_dir: str | Path, report: dict[str, Any]) -> Path:
         "",
         "## Data",
         "",
-        f"- Bags: {', '.join(str(b) for b in pairs.get('bags') or [])}",
+        f"- Bags: {', '.join(_bag_name(b) for b in pairs.get('bags') or [])}",
         f"- Radar config: `{pairs.get('radar_config')}` (run the node with this config)",
         f"- Recording: {recording:.0f} s" if isinstance(recording, (int, float)) else "- Recording: unknown length",
         f"- Pairs: {counts.get('train', '?')} training, {counts.get('heldout', '?')} held out (whole stretches in "
-        f"time), {pairs.get('train_pairs_used')} used for training"
+        f"time); {pairs.get('train_pairs_used')} training inputs (evenly spaced pairs and, as the recipe asks, "
+        "their mirrors)"
         + (f", plus a {report['radarhd_share']:.0%} share of RadarHD training pairs" if report["radarhd_share"] else ""),
         f"- Training: {training['steps']} steps in {training['seconds'] / 60:.1f} min (budget "
         f"{report['budget_minutes']} min) on {training['device']}, {training['threads']} threads; kept at step "
         f"{training['best_step']} by held-out CD + MHD; whole command {report['total_seconds'] / 60:.1f} min",
         "",
-        f"## Held-out part ({heldout['frames']} frames, every {heldout['every']}th; RadarHD protocol, metres)",
+        f"## Held-out part ({heldout['frames']} frames, 1 in {heldout['every']}; RadarHD protocol, metres)",
         "",
         *_table(methods),
         "",
