@@ -50,6 +50,8 @@ USERS = (
     User("outdoor", "outdoor", "awr1843", (100, 101, 102, 103), 30.0, (200, 201), 15.0),
     User("cluttered", "cluttered", "awr1843", (100, 101, 102, 103), 30.0, (200, 201), 15.0),
     User("office_iwr6843", "office", "iwr6843", (100, 101, 102, 103), 30.0, (200, 201), 15.0),
+    # the hall user again after following its model card's advice (record more of the building): 4 minutes
+    User("hall_4min", "hall", "awr1843", (100, 101, 102, 103, 104, 105, 106, 107), 30.0, (200, 201), 15.0),
 )
 
 
@@ -73,7 +75,9 @@ def radar_config_file(radar: str) -> Path | None:
 
 
 def bag_dir(user: User, part: str, seed: int) -> Path:
-    return WORK / "bags" / user.name / f"{part}_{seed}"
+    """Users of one family and radar share their bags (a longer recording extends a shorter one)."""
+    owner = next(u for u in USERS if (u.family, u.radar) == (user.family, user.radar))
+    return WORK / "bags" / owner.name / f"{part}_{seed}"
 
 
 def record(users: list[User]) -> None:
@@ -278,11 +282,11 @@ def curve(users: list[User]) -> None:
     for ax, series, xlabel in ((axes[0], by_recording, f"minutes of recording ({full_minutes:g} min fine-tune)"),
                                (axes[1], by_minutes, "fine-tune minutes (2-min recording)")):
         xs = [m for m, _ in series]
-        for key, label in (("cd_mean", "CD mean"), ("mhd_mean", "MHD mean")):
-            ax.plot(xs, [t[key] for _, t in series], "o-", label=f"tuned, {label}")
+        for (key, label), colour in zip((("cd_mean", "CD mean"), ("mhd_mean", "MHD mean")), ("C0", "C1")):
+            ax.plot(xs, [t[key] for _, t in series], "o-", color=colour, label=f"tuned, {label}")
             for ref, style in (("radar_input", ":"), ("default", "--")):
-                ax.axhline(table[ref][key], linestyle=style, color="grey" if ref == "radar_input" else "black",
-                           linewidth=1, label=f"{ref.replace('_', ' ')}, {label}")
+                ax.axhline(table[ref][key], linestyle=style, color=colour, linewidth=1,
+                           label=f"{ref.replace('_', ' ')}, {label}")
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(f"held-out {user.family} trajectories, metres")
