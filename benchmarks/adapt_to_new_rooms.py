@@ -268,10 +268,14 @@ def curve(users: list[User]) -> None:
     models = {f"{n}bags": model_dir(user, f"_{n}bags") for n in CURVE_BAGS}
     models.update({f"{m:g}min": model_dir(user, f"_{m:g}min") for m in CURVE_MINUTES})
     models.update(full=model_dir(user), default=default_model_dir())
+    longer = [u for u in USERS if u.family == user.family and u.radar == user.radar and
+              len(u.train_seeds) > len(user.train_seeds) and (model_dir(u) / "finetune.json").is_file()]
+    models.update({u.name: model_dir(u) for u in longer})  # the same place recorded longer (its own user)
     table = score_on_heldout(models, eval_dir(user))
     full_minutes = json.loads((model_dir(user) / "finetune.json").read_text())["budget_minutes"]
     by_recording = [(n * user.train_seconds / 60, table[f"{n}bags"]) for n in CURVE_BAGS]
     by_recording.append((len(user.train_seeds) * user.train_seconds / 60, table["full"]))
+    by_recording += [(len(u.train_seeds) * u.train_seconds / 60, table[u.name]) for u in longer]
     by_minutes = [(m, table[f"{m:g}min"]) for m in CURVE_MINUTES] + [(full_minutes, table["full"])]
     result = {"user": user.name, "heldout": table,
               "by_recording_minutes": [{"minutes": m, **t} for m, t in by_recording],

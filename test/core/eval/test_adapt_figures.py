@@ -9,8 +9,8 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[3]
 RESULTS = json.loads((REPO_ROOT / "docs" / "results" / "adapt.json").read_text())
 #: the README names each user by its place and radar
-README_LABELS = {"hall": "pillared hall", "outdoor": "outdoor", "cluttered": "cluttered shelves",
-                 "office_iwr6843": "office, IWR6843"}
+README_LABELS = {"hall": "pillared hall, AWR1843 |", "outdoor": "outdoor", "cluttered": "cluttered shelves",
+                 "office_iwr6843": "office, IWR6843", "hall_4min": "pillared hall, AWR1843, recorded 4 minutes"}
 
 
 def pair(table: dict, method: str) -> str:
