@@ -172,29 +172,25 @@ RESULTS = ROOT / "docs" / "results" / "adapt.json"
 
 def score_on_heldout(models: dict[str, Path], pairs: Path) -> dict[str, dict[str, float]]:
     """RadarHD-protocol summaries on a user's held-out trajectories: radar input, CFAR and each model."""
-    from radarsfd_core.eval.evaluate import BatchPredictor, evaluate_pair_files
+    from radarsfd_core.eval.evaluate import baseline_methods, evaluate_pair_files, model_method
     from radarsfd_core.frame_processing import FrameProcessor
-    from radarsfd_core.radar.cfar import cfar_from_bev
 
-    methods = {"radar_input": lambda pair, radar: radar, "cfar": lambda pair, radar: cfar_from_bev(radar)}
+    methods = baseline_methods()
     for name, directory in models.items():
-        proc = FrameProcessor(directory, backend="onnxruntime", torch_threads=2)
-        methods[name] = BatchPredictor(lambda p, radars, proc=proc: [r.polar_uint8 for r in proc.densify_bev_batch(radars)])
+        methods[name] = model_method(FrameProcessor(directory, backend="onnxruntime", torch_threads=2))
     return evaluate_pair_files(pairs, methods, progress=False).summary
 
 
 def score_on_radarhd_validation(models: dict[str, Path]) -> dict[str, dict[str, float]]:
     """What tuning costs RadarHD: each model on RadarHD's validation trajectories (every 10th frame)."""
-    from radarsfd_core.eval.evaluate import BatchPredictor, evaluate_radarhd
+    from radarsfd_core.eval.evaluate import evaluate_radarhd, model_method
     from radarsfd_core.frame_processing import FrameProcessor
     from radarsfd_core.io.datasets.radarhd import default_radarhd_root, train_val_trajectories
 
     root = default_radarhd_root()
     _, val_trajs = train_val_trajectories(root)
-    methods = {}
-    for name, directory in models.items():
-        proc = FrameProcessor(directory, backend="onnxruntime", torch_threads=2)
-        methods[name] = BatchPredictor(lambda p, radars, proc=proc: [r.polar_uint8 for r in proc.densify_bev_batch(radars)])
+    methods = {name: model_method(FrameProcessor(directory, backend="onnxruntime", torch_threads=2))
+               for name, directory in models.items()}
     return evaluate_radarhd(root, methods, split="train", trajs=val_trajs, every=RADARHD_VALIDATION_EVERY,
                             include_radarhd=False, progress=False).summary
 

@@ -13,11 +13,12 @@ from radarsfd_core.errors import CheckpointError, ConfigError
 from radarsfd_core.model.backends import add_backend_arguments
 from radarsfd_core.run_conditions import run_conditions
 from radarsfd_core.eval.evaluate import (
-    BatchPredictor,
     Method,
+    baseline_methods,
     evaluate_pair_files,
     evaluate_radarhd,
     format_table,
+    model_method,
     parse_trajs,
     write_evaluation_outputs,
 )
@@ -56,13 +57,7 @@ def build_methods(args: argparse.Namespace) -> dict[str, Method]:
     unknown = sorted(set(names) - set(METHODS))
     if unknown:
         raise ConfigError(f"--methods: unknown {unknown}, choose from {list(METHODS)}")
-    methods: dict[str, Method] = {}
-    if "radar_input" in names:
-        methods["radar_input"] = lambda pair, radar: radar
-    if "cfar" in names:
-        from radarsfd_core.radar.cfar import cfar_from_bev
-
-        methods["cfar"] = lambda pair, radar: cfar_from_bev(radar)
+    methods: dict[str, Method] = {k: v for k, v in baseline_methods().items() if k in names}
     if "radarsfd" in names:
         try:
             model_dir = resolve_model_dir(args.model)
@@ -76,9 +71,7 @@ def build_methods(args: argparse.Namespace) -> dict[str, Method]:
         processor = FrameProcessor(model_dir, steps=args.steps, samples=args.samples, seed=args.seed,
                                    backend=args.backend, device=args.device, dtype=args.dtype,
                                    torch_threads=args.threads or None)
-        # the thresholded image the node publishes, one model call per batch
-        methods["radarsfd"] = BatchPredictor(
-            lambda pairs, radars: [r.polar_uint8 for r in processor.densify_bev_batch(radars)], processor=processor)
+        methods["radarsfd"] = model_method(processor)
     return methods
 
 

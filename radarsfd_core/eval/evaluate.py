@@ -46,6 +46,8 @@ from radarsfd_core.eval.metrics import FrameScore, plot_cdf, score_polar_predict
 
 __all__ = [
     "BatchPredictor",
+    "baseline_methods",
+    "model_method",
     "EvaluationResult",
     "FrameId",
     "Predictor",
@@ -77,6 +79,20 @@ class BatchPredictor(NamedTuple):
 
 
 Method = Union[Predictor, BatchPredictor]
+
+
+def model_method(processor: Any) -> BatchPredictor:
+    """A :class:`~radarsfd_core.frame_processing.FrameProcessor` as a method: the thresholded polar image
+    the node publishes, one model call per batch."""
+    return BatchPredictor(lambda pairs, radars: [r.polar_uint8 for r in processor.densify_bev_batch(radars)],
+                          processor=processor)
+
+
+def baseline_methods() -> dict[str, Predictor]:
+    """The model-free rows every comparison carries: the radar input as points, and CA-CFAR on it."""
+    from radarsfd_core.radar.cfar import cfar_from_bev
+
+    return {"radar_input": lambda pair, radar: radar, "cfar": lambda pair, radar: cfar_from_bev(radar)}
 #: frames waiting to be scored per worker before prediction waits (bounds memory)
 _IN_FLIGHT_PER_WORKER = 8
 

@@ -95,13 +95,19 @@ def validation_outputs(processor: "FrameProcessor", radarhd_root: str | Path | N
     frames = list_pairs(root, "train", trajs=val_trajs, every=every)
     out = ValidationOutputs([], [], [], [], list(val_trajs), [])
     for pair in tqdm(frames, desc="validation frames", unit="frame", disable=not progress):
-        result = processor.densify_bev(load_png(pair.radar_path))
-        out.bevs.append(result.bev)
-        out.spreads.append(result.spread)
-        out.inference_ms.append(result.timings.inference_ms)
-        out.lidars.append(load_png(pair.lidar_path))
-        out.frame_trajs.append(int(pair.traj))
+        _add_frame(out, processor, load_png(pair.radar_path), load_png(pair.lidar_path), int(pair.traj))
     return out
+
+
+def _add_frame(out: ValidationOutputs, processor: "FrameProcessor", radar: np.ndarray, lidar: np.ndarray,
+               traj: int) -> None:
+    """Densify one validation frame into ``out`` with its lidar image and trajectory."""
+    result = processor.densify_bev(radar)
+    out.bevs.append(result.bev)
+    out.spreads.append(result.spread)
+    out.inference_ms.append(result.timings.inference_ms)
+    out.lidars.append(lidar)
+    out.frame_trajs.append(traj)
 
 
 def _pair_file_outputs(processor: "FrameProcessor", folder: Path, every: int, progress: bool) -> ValidationOutputs:
@@ -115,12 +121,7 @@ def _pair_file_outputs(processor: "FrameProcessor", folder: Path, every: int, pr
     for number, path in enumerate(tqdm(files, desc="validation files", unit="file", disable=not progress)):
         radars, lidars = read_pair_file(path)
         for i in range(0, len(radars), every):
-            result = processor.densify_bev(radars[i])
-            out.bevs.append(result.bev)
-            out.spreads.append(result.spread)
-            out.inference_ms.append(result.timings.inference_ms)
-            out.lidars.append(lidars[i])
-            out.frame_trajs.append(number)
+            _add_frame(out, processor, radars[i], lidars[i], number)
     if len(files) == 1 and len(out.bevs) >= 2:  # one stretch: its two halves in time
         half = len(out.bevs) // 2
         out.frame_trajs[:] = [0] * half + [1] * (len(out.bevs) - half)

@@ -55,6 +55,11 @@ CALIBRATION_THRESHOLDS = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0
 CALIBRATION_FAR_THRESHOLDS = (0.3, 0.5, 0.7, 0.9)
 
 
+#: (recipe section, setting) the recipe must share with the base model: its U-Net is trained under them
+_SHARED_WITH_BASE = (("model", "conditioning"), ("model", "alignment"), ("schedule", "prediction_type"),
+                     ("inference", "init_noise"))
+
+
 class FinetuneResult(NamedTuple):
     """What a fine-tune made: the model directory, its report, or why it stopped early."""
 
@@ -80,10 +85,9 @@ class FinetuneTrainer(DenoiserTrainer):
         self.base_scheduler = base.scheduler
         self.objective.decoder = self.decoder
         self.radar_z: np.ndarray | None = None
-        for key in ("conditioning", "alignment", "prediction_type", "init_noise"):
-            if getattr(self.base_config, key) != self.config["model" if key in ("conditioning", "alignment") else
-                                                                   "schedule" if key == "prediction_type" else "inference"][key]:
-                raise ConfigError(f"finetune: the recipe's {key} differs from {base_model}'s "
+        for section, key in _SHARED_WITH_BASE:
+            if getattr(self.base_config, key) != self.config[section][key]:
+                raise ConfigError(f"finetune: the recipe's {section}.{key} differs from {base_model}'s "
                                   f"({getattr(self.base_config, key)!r})")
 
     def prepare(self) -> bool:
@@ -251,16 +255,13 @@ def _calibrate(model_dir: Path, pairs: Path, progress: bool) -> dict[str, Any]:
 
 def _score_heldout(pairs: Path, base: Path, model_dir: Path, progress: bool) -> dict[str, Any]:
     """RadarHD-protocol figures on the held-out part: radar input, CFAR, the base model, the tuned one."""
-    from radarsfd_core.eval.evaluate import BatchPredictor, evaluate_pair_files
+    from radarsfd_core.eval.evaluate import baseline_methods, evaluate_pair_files, model_method
     from radarsfd_core.frame_processing import FrameProcessor
     from radarsfd_core.io.datasets.bag_pairs import HELDOUT_DIR
-    from radarsfd_core.radar.cfar import cfar_from_bev
 
-    methods: dict[str, Any] = {"radar_input": lambda pair, radar: radar, "cfar": lambda pair, radar: cfar_from_bev(radar)}
+    methods: dict[str, Any] = baseline_methods()
     for name, directory in (("before", base), ("after", model_dir)):
-        processor = FrameProcessor(directory, backend="onnxruntime")
-        methods[name] = BatchPredictor(lambda p, radars, proc=processor: [r.polar_uint8 for r in proc.densify_bev_batch(radars)],
-                                       processor=processor)
+        methods[name] = model_method(FrameProcessor(directory, backend="onnxruntime"))
     result = evaluate_pair_files(pairs / HELDOUT_DIR, methods, every=HELDOUT_EVERY, progress=progress)
     return {"frames": len(result.frames), "every": HELDOUT_EVERY, "methods": result.summary}
 

@@ -25,7 +25,7 @@ WEIGHTS = "diffusion_pytorch_model.safetensors"
 
 
 def test_tuned_model_is_a_calibrated_exported_model_of_the_base_parts(finetuned_model, user_pairs, finetune_test_steps):
-    from radarsfd_core.eval.evaluate import BatchPredictor, evaluate_pair_files
+    from radarsfd_core.eval.evaluate import evaluate_pair_files, model_method
     from radarsfd_core.frame_processing import FrameProcessor
     from radarsfd_core.model.backends.graphs import verify_graphs
 
@@ -43,10 +43,8 @@ def test_tuned_model_is_a_calibrated_exported_model_of_the_base_parts(finetuned_
     assert (cfg["num_inference_steps"], cfg["ensemble_size"]) == (1, 1)
     assert report["training"]["steps"] == finetune_test_steps
     # the report's held-out figures are what an evaluation of the directory gives, and the card shows them
-    processor = FrameProcessor(out, backend="onnxruntime")
-    again = evaluate_pair_files(user_pairs / HELDOUT_DIR, {"after": BatchPredictor(
-        lambda p, radars: [r.polar_uint8 for r in processor.densify_bev_batch(radars)])},
-        every=report["heldout"]["every"], progress=False)
+    again = evaluate_pair_files(user_pairs / HELDOUT_DIR, {"after": model_method(FrameProcessor(out, backend="onnxruntime"))},
+                                every=report["heldout"]["every"], progress=False)
     for key, value in again.summary["after"].items():
         assert report["heldout"]["methods"]["after"][key] == pytest.approx(value, abs=1e-6), key
     card = (out / "README.md").read_text()
