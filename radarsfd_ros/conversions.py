@@ -10,20 +10,23 @@ classes. Every bad input raises a ``ValueError`` subclass (``AdcFormatError``, `
 - Point clouds: ``(N, 3)`` xyz and ``(N,)`` intensity; x, y, z, intensity float32, 16-byte points.
 - Occupancy grids: ``OccupancyGridArray.data`` int8 ``[row = y, col = x]``, row-major as
   ``nav_msgs/OccupancyGrid.data``.
+- Laser scans: ``ScanArray`` (radians, metres; float32 ranges, +inf = no return) as ``sensor_msgs/LaserScan``.
 """
 
 from __future__ import annotations
 
 import array
+import math
 from typing import Any, Iterable, Mapping
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid
-from sensor_msgs.msg import Image, PointCloud2, PointField
+from sensor_msgs.msg import Image, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 
+from radarsfd_core.errors import MessageFormatError
 from radarsfd_core.io.messages import (
     ImagePayload,
     adc_image_payload,
@@ -36,6 +39,7 @@ from radarsfd_core.io.messages import (
 from radarsfd_core.radar.bev_input import RADAR_BEV_SHAPE
 from radarsfd_core.radar.config import RadarConfig
 from radarsfd_core.radar.geometry import OccupancyGridArray
+from radarsfd_core.radar.scan import ScanArray
 
 __all__ = [
     "bev_from_image",
@@ -43,6 +47,7 @@ __all__ = [
     "diagnostic_array",
     "image_from_bev",
     "image_from_cube",
+    "laser_scan_from_array",
     "occupancy_grid_from_array",
     "pointcloud2_from_points",
 ]
@@ -115,6 +120,32 @@ def occupancy_grid_from_array(grid: OccupancyGridArray, header: Header | None = 
     msg.info.origin.position.y = payload.origin_y
     msg.info.origin.orientation.w = 1.0
     msg.data = array.array("b", payload.data)
+    return msg
+
+
+# -- laser scans ------------------------------------------------------------------------------
+def laser_scan_from_array(scan: ScanArray, header: Header | None = None, scan_time_s: float = 0.0,
+                          frame_id: str | None = None) -> LaserScan:
+    """``ScanArray`` -> ``sensor_msgs/LaserScan``; MessageFormatError when its arrays do not fit its angles.
+
+    ``scan_time_s``: seconds between scans (the radar's frame period). ``time_increment`` is 0: a
+    radar frame measures every bearing at once, nothing to de-skew.
+    """
+    ranges = np.asarray(scan.ranges, dtype=np.float32)
+    intensities = np.asarray(scan.intensities, dtype=np.float32)
+    n = 1 if scan.angle_max == scan.angle_min else round((scan.angle_max - scan.angle_min) / scan.angle_increment) + 1
+    if ranges.ndim != 1 or intensities.shape != ranges.shape or ranges.shape[0] != n:
+        raise MessageFormatError(
+            f"scan: expected {n} ranges and intensities (angle_min..angle_max by angle_increment), got shapes "
+            f"{ranges.shape} / {intensities.shape}"
+        )
+    if not (math.isfinite(scan_time_s) and scan_time_s >= 0):
+        raise MessageFormatError(f"scan_time_s: expected a finite number of seconds >= 0, got {scan_time_s!r}")
+    msg = LaserScan(header=_header(header, frame_id), angle_min=float(scan.angle_min), angle_max=float(scan.angle_max),
+                    angle_increment=float(scan.angle_increment), time_increment=0.0, scan_time=float(scan_time_s),
+                    range_min=float(scan.range_min), range_max=float(scan.range_max))
+    msg.ranges = array.array("f", ranges.tobytes())  # bytes copy fast (an ndarray goes element by element)
+    msg.intensities = array.array("f", intensities.tobytes())
     return msg
 
 
