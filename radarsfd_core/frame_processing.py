@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, Sequence
 
 import numpy as np
 
@@ -57,6 +57,7 @@ __all__ = [
     "MAX_STEPS",
     "MAX_TORCH_THREADS",
     "OCCUPIED_MIN",
+    "BatchFrame",
     "FrameProcessor",
     "FrameResult",
     "FrameSettings",
@@ -110,6 +111,14 @@ class FrameResult(NamedTuple):
     occupancy: OccupancyGridArray  # int8 [rows = y, cols = x], origin = corner of cell (0, 0)
     timings: FrameTimings
     settings: FrameSettings  # what this frame was computed with
+
+
+class BatchFrame(NamedTuple):
+    """One frame of :meth:`FrameProcessor.process_batch`: an ADC cube (with its radar's config) or a radar BEV."""
+
+    kind: str  # "adc": complex cube (chirp, rx, sample); "bev": radar BEV (256, 64), uint8 or float 0..1
+    data: np.ndarray
+    radar_config: RadarConfig | None = None  # an ADC cube's radar; None = the processor's
 
 
 def _check_int(name: str, value: Any, lo: int, hi: int) -> int:
@@ -317,44 +326,80 @@ class FrameProcessor:
         The cube is checked once, by the preprocessing that reads it (``radar_bev``: dtype, shape,
         finite azimuth chirps), raising AdcFormatError.
         """
-        s = self._settings
-        t0 = time.perf_counter()
-        bev = radar_bev(cube, self.radar_config, threshold=s.light_threshold)
-        return self._densify(bev, bev, s, t0, (time.perf_counter() - t0) * 1e3)
+        return self._densify_one(BatchFrame("adc", cube))
 
     def densify_bev(self, radar: np.ndarray) -> FrameResult:
         """One radar BEV ``(256, 64)``, uint8 0..255 or float 0..1 -> :class:`FrameResult`.
 
         A float input goes to the model unchanged; ``FrameResult.radar_bev`` holds it rounded to uint8.
         """
-        s = self._settings
-        t0 = time.perf_counter()
-        arr = check_radar_bev(radar)
-        return self._densify(arr, _radar_uint8(arr), s, t0, 0.0)
+        return self._densify_one(BatchFrame("bev", radar))
 
     def densify_bev_batch(self, radars: np.ndarray) -> list[FrameResult]:
         """Radar BEVs ``(B, 256, 64)`` -> one :class:`FrameResult` each, in one model call where it can.
 
-        One batched call is made when sampling draws no noise (K = 1 from x_T = 0, or a regressor):
-        every frame then gets what :meth:`densify_bev` gives it (bit for bit with ONNX Runtime;
-        torch's batched convolutions may differ by ~1e-6). An ensemble seeds every frame's draws
-        with ``seed``, which one batched draw cannot, so it runs frame by frame. A frame's
-        ``inference_ms`` is its share of the batch call.
+        :meth:`process_batch` of BEV frames (its rules on when one call is made).
         """
         arr = np.asarray(radars)
         if arr.ndim != 3 or len(arr) == 0:
             raise BevFormatError(f"radars: expected a non-empty batch (B, {N_RANGE}, {RADAR_AZ_BINS}), got shape {arr.shape}")
-        s = self._settings
+        return self.process_batch([BatchFrame("bev", radar) for radar in arr])
+
+    def can_batch(self) -> bool:
+        """Whether several frames go through the model in one call with the current settings.
+
+        Only when sampling draws no noise (K = 1 from x_T = 0, or a regressor): every frame then
+        gets what it gets alone (bit for bit with ONNX Runtime; torch's batched convolutions may
+        differ by ~1e-6). An ensemble seeds every frame's draws with ``seed``, which one batched
+        draw cannot.
+        """
         cfg = self.pipeline.config
-        if len(arr) == 1 or not (cfg.mode == "regressor" or (cfg.init_noise == "zero" and s.samples == 1)):
-            return [self.densify_bev(radar) for radar in arr]
+        return cfg.mode == "regressor" or (cfg.init_noise == "zero" and self._settings.samples == 1)
+
+    def process_batch(self, frames: Sequence[BatchFrame], *, return_errors: bool = False
+                      ) -> list[FrameResult | ValueError]:
+        """Frames of one or several radars -> one :class:`FrameResult` each, in one model call where it can.
+
+        Each frame is preprocessed on its own (an ADC cube with its own radar config, default the
+        processor's), then all go through the model together when :meth:`can_batch`, else one by
+        one. A frame's ``inference_ms`` is its share of the batch call. A malformed frame raises
+        (AdcFormatError / BevFormatError naming it); with ``return_errors`` its slot holds that
+        error instead and the other frames still go through (several radars: one radar's bad
+        frame costs the others nothing).
+        """
+        if not frames:
+            raise BevFormatError("frames: expected at least one frame")
+        s = self._settings
+        prepared: list[tuple[np.ndarray, np.ndarray, float] | ValueError] = []
+        for frame in frames:
+            try:
+                prepared.append(self.preprocess(frame, s))
+            except ValueError as exc:
+                if not return_errors:
+                    raise
+                prepared.append(exc)
+        good = [p for p in prepared if not isinstance(p, ValueError)]
+        if len(good) <= 1 or not self.can_batch():
+            results = iter([self._densify(*p, s) for p in good])
+        else:
+            t1 = time.perf_counter()
+            bev, spread, t2 = self._infer(np.stack([m for m, _, _ in good]), s)
+            share_ms = (t2 - t1) * 1e3 / len(good)
+            results = iter([self._publish(u8, b, sp, s, pre_ms, share_ms, time.perf_counter(), pre_ms + share_ms)
+                            for (_, u8, pre_ms), b, sp in zip(good, bev, spread)])
+        return [p if isinstance(p, ValueError) else next(results) for p in prepared]
+
+    def preprocess(self, frame: BatchFrame, settings: FrameSettings | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(model input, radar BEV as uint8, preprocess ms)`` of one frame; raises on a malformed one."""
+        s = self._settings if settings is None else settings
         t0 = time.perf_counter()
-        checked = [check_radar_bev(radar) for radar in arr]
-        as_uint8 = [_radar_uint8(a) for a in checked]
-        bev, spread, t1 = self._infer(np.stack(checked), s)
-        share_ms = (t1 - t0) * 1e3 / len(arr)
-        return [self._publish(u8, b, sp, s, 0.0, share_ms, time.perf_counter(), share_ms)
-                for u8, b, sp in zip(as_uint8, bev, spread)]
+        if frame.kind == "adc":
+            bev = radar_bev(frame.data, frame.radar_config or self.radar_config, threshold=s.light_threshold)
+            return bev, bev, (time.perf_counter() - t0) * 1e3
+        if frame.kind != "bev":
+            raise BevFormatError(f"frame kind: expected 'adc' or 'bev', got {frame.kind!r}")
+        arr = check_radar_bev(frame.data)
+        return arr, _radar_uint8(arr), 0.0
 
     def _infer(self, model_input: np.ndarray, s: FrameSettings) -> tuple[np.ndarray, np.ndarray, float]:
         """The model call in the configured threads: float32 bev, spread and the time it ended."""
@@ -368,9 +413,17 @@ class FrameProcessor:
         spread = np.asarray(out.spread, dtype=np.float32)
         return bev, spread, time.perf_counter()
 
-    def _densify(self, model_input: np.ndarray, radar_uint8: np.ndarray, s: FrameSettings, t0: float,
-                 preprocess_ms: float) -> FrameResult:
+    def _densify_one(self, frame: BatchFrame) -> FrameResult:
+        """One frame alone: preprocess, model, post-process (the path of process_adc / densify_bev)."""
+        s = self._settings
+        t0 = time.perf_counter()
+        return self._densify(*self.preprocess(frame, s), s, t0)
+
+    def _densify(self, model_input: np.ndarray, radar_uint8: np.ndarray, preprocess_ms: float, s: FrameSettings,
+                 t0: float | None = None) -> FrameResult:
+        """Model and post-processing of one preprocessed frame (``t0``: when its preprocessing began)."""
         t1 = time.perf_counter()
+        t0 = t1 - preprocess_ms / 1e3 if t0 is None else t0
         bev, spread, t2 = self._infer(model_input, s)
         return self._publish(radar_uint8, bev, spread, s, preprocess_ms, (t2 - t1) * 1e3, t2, (t2 - t0) * 1e3)
 

@@ -1,14 +1,16 @@
-"""``densify_node``: single-frame radar densification as a ROS 2 node.
+"""``densify_node``: single-frame radar densification as a ROS 2 node, for one radar or several.
 
-Topics (relative names, so ``--ros-args -r radar/adc:=/my_radar/adc`` remaps them):
+Topics of a node with one radar (relative names, so ``--ros-args -r radar/adc:=/my_radar/adc`` remaps them):
 
 =====================  ================================  ===========================================
 ``radar/adc``   (in)   sensor_msgs/Image 16SC2           one ADC frame, the carrier of
-                                                         :mod:`radarsfd_core.radar.adc`; SensorDataQoS
-``radar/heatmap`` (in) sensor_msgs/Image mono8 / 32FC1   a 256 x 64 polar radar BEV (RadarHD R_*.png);
-                                                         SensorDataQoS
+                                                         :mod:`radarsfd_core.radar.adc`; QoS matched
+                                                         to the publishers (``input_reliability``)
+``radar/heatmap`` (in) sensor_msgs/Image mono8 / 32FC1   a 256 x 64 polar radar BEV (RadarHD R_*.png)
 ``radarsfd/points``    sensor_msgs/PointCloud2           x y z intensity float32, intensity = ensemble
                                                          confidence; reliable, keep last 5
+``radarsfd/scan``      sensor_msgs/LaserScan             nearest return per bearing (2-D SLAM);
+                                                         ``publish_scan``; reliable, keep last 5
 ``radarsfd/occupancy`` nav_msgs/OccupancyGrid            cartesian grid, -1 outside field of view and
                                                          range; reliable, transient local, depth 1
 ``radarsfd/bev``       sensor_msgs/Image 32FC1           the densified polar BEV 256 x 512 (only with
@@ -17,15 +19,22 @@ Topics (relative names, so ``--ros-args -r radar/adc:=/my_radar/adc`` remaps the
                                                          latency percentiles (:mod:`.frame_health`)
 =====================  ================================  ===========================================
 
-Outputs carry the input's ``header.stamp`` and ``frame_id`` (the ``frame_id`` parameter, when set,
-replaces the frame; an input without a frame gets ``radar``).
+Several radars (``radars: [front, left]`` and a parameter section per radar, docs/ros.md "Several
+radars"): each radar's topics lie under its namespace (``front/radar/adc`` -> ``front/radarsfd/points``
+...), each has its own /diagnostics status, and ``radarsfd/fused_occupancy`` (:mod:`.fused_grid`)
+combines their grids in ``fused_frame``. The model is loaded once; frames of several radars that
+arrive within ``batch_window_s`` go through it in one batched call.
 
-Threading: subscription callbacks only decode and validate (a bad frame is rejected there and
-never displaces a good one) and hand the frame to one worker thread through a single slot. A
-frame arriving while the slot is full replaces the waiting frame, which counts as dropped
-(latest frame wins), so latency stays one inference long and memory stays flat whatever the
-input rate. The model is loaded once, before the node subscribes; a missing or corrupt model
-ends the process at start-up with exit status 1 and a message saying what is wrong.
+Outputs carry the input's ``header.stamp`` and ``frame_id`` (the ``frame_id`` parameter, or the
+radar's ``frame_id``, when set, replaces the frame; an input without a frame gets ``radar``).
+
+Threading: subscription callbacks only decode and validate and leave the frame in its radar's
+single slot (:mod:`.radar_channel`: latest frame wins per radar). One worker thread takes the
+waiting frames, densifies them together and publishes. The model is loaded once, before the node
+subscribes; a missing or corrupt model ends the process at start-up with exit status 1 and a
+message saying what is wrong. A radar whose own settings are wrong (a config that does not load,
+a topic another radar uses) is left out with an error in the log and in its /diagnostics status;
+the others run.
 
 :class:`Densifier` holds all of that and is shared by this plain node and the managed one
 (:mod:`radarsfd_ros.densify_lifecycle_node`), which call its steps at different times.
@@ -34,62 +43,48 @@ ends the process at start-up with exit status 1 and a message saying what is wro
 from __future__ import annotations
 
 import gc
-import re
+import math
 import sys
 import threading
 import time
 import warnings
 from typing import Any, Callable, NamedTuple
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.exceptions import InvalidParameterValueException, ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import OccupancyGrid
-from sensor_msgs.msg import Image, PointCloud2
-from std_msgs.msg import Header
 
 from radarsfd_core.errors import ConfigError, RadarSFDError
-from radarsfd_core.frame_processing import MAX_SAMPLES, MAX_STEPS, MAX_TORCH_THREADS, FrameProcessor, FrameResult
+from radarsfd_core.frame_processing import MAX_SAMPLES, MAX_STEPS, MAX_TORCH_THREADS, BatchFrame, FrameProcessor
 from radarsfd_core.model.backends import BackendFallbackWarning
 from radarsfd_core.radar.geometry import AZIMUTH_LIMIT_DEG, RANGE_MAX_M
-from radarsfd_core.radar.config import default_radar_config, load_radar_config
-from radarsfd_ros.conversions import (
-    bev_from_image,
-    cube_from_image,
-    diagnostic_array,
-    image_from_bev,
-    occupancy_grid_from_array,
-    pointcloud2_from_points,
+from radarsfd_core.radar.config import RadarConfig, default_radar_config, load_radar_config
+from radarsfd_ros.conversions import diagnostic_array
+from radarsfd_ros.fused_grid import FusedGrid
+from radarsfd_ros.input_qos import INPUT_RELIABILITY, check_input_reliability
+from radarsfd_ros.radar_channel import (
+    BEV_QOS,
+    FALLBACK_FRAME_ID,
+    OCCUPANCY_QOS,
+    POINTS_QOS,
+    PendingFrame,
+    PublisherFactory,
+    RadarChannel,
+    RadarSpec,
 )
-from radarsfd_ros.driver_inputs import open_driver_inputs, stamped_header
-from radarsfd_ros.frame_health import FrameHealth
 
-__all__ = ["NODE_NAME", "PARAMETERS", "Densifier", "DensifyNode", "main"]
+__all__ = ["BEV_QOS", "FALLBACK_FRAME_ID", "NODE_NAME", "OCCUPANCY_QOS", "PARAMETERS", "POINTS_QOS",
+           "RADAR_PARAMETERS", "Densifier", "DensifyNode", "main"]
 
 NODE_NAME = "densify_node"
-#: frame used when neither the input nor the ``frame_id`` parameter names one
-FALLBACK_FRAME_ID = "radar"
-#: seconds between two error logs of the same rejection kind
-ERROR_THROTTLE_S = 2.0
-#: distinct throttled error kinds remembered
-_MAX_THROTTLE_KEYS = 256
-#: seconds of arrivals used for the input rate and the frame-loss fraction
-RATE_WINDOW_S = 5.0
 INPUT_TOPICS = ("radar/adc", "radar/heatmap")
-
-POINTS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-BEV_QOS = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-OCCUPANCY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
@@ -134,19 +129,47 @@ PARAMETERS: dict[str, _Param] = {
     "occupancy_resolution_m": _Param(0.05, "occupancy cell size, metres", 0.01, 1.0, setting="occupancy_resolution_m"),
     "occupancy_extent_m": _Param(RANGE_MAX_M, "occupancy grid reach: x in [0, e], y in [-e, e], metres", 0.5,
                                  RANGE_MAX_M, setting="occupancy_extent_m"),
-    "field_of_view_deg": _Param(2 * AZIMUTH_LIMIT_DEG, "occupancy: cells outside +-fov/2 azimuth are unknown (-1); default: what the radar sees", 1.0, 180.0,
-                                setting="field_of_view_deg"),
+    "field_of_view_deg": _Param(2 * AZIMUTH_LIMIT_DEG, "occupancy and scan: bearings outside +-fov/2 are unknown; "
+                                "default: what the radar sees", 1.0, 180.0, setting="field_of_view_deg"),
     "publish_bev": _Param(False, "also publish the densified polar BEV on radarsfd/bev"),
-    "frame_id": _Param("", "frame of the outputs; empty = the input's header.frame_id"),
+    "publish_scan": _Param(True, "publish radarsfd/scan (sensor_msgs/LaserScan: the nearest return per bearing)"),
+    "frame_id": _Param("", "frame of the outputs; empty = the input's header.frame_id (one radar; with a radars "
+                       "list each radar's <name>.frame_id)"),
     "diagnostics_period_s": _Param(1.0, "seconds between /diagnostics messages", 0.1, 60.0, read_only=True),
     "input_type": _Param("auto", "raw input types: auto (16SC2 radar/adc plus every importable driver type, "
                          "e.g. xwr_msgs/IQ on radar/iq), image, xwr_iq", read_only=True,
                          constraints="auto, image or xwr_iq (radarsfd_ros.driver_inputs)"),
+    "input_reliability": _Param("auto", "QoS reliability of the frame inputs: auto = what the discovered publishers "
+                                "offer (re-checked as they come and go), reliable, best_effort", read_only=True,
+                                constraints=", ".join(INPUT_RELIABILITY)),
     "stamp_source": _Param("auto", "output stamp: auto = header stamp, else arrival time; header; receive",
                            read_only=True, constraints="auto, header or receive"),
     "input_timeout_s": _Param(2.0, "/diagnostics reports STALE after this many seconds without an input frame",
                               0.1, 3600.0, read_only=True),
+    # several radars (a radars list); ignored without one
+    "batch_window_s": _Param(0.01, "several radars: the worker waits up to this long after a radar's frame for the "
+                             "other radars' frames, to densify them in one batched model call", 0.0, 0.2,
+                             read_only=True),
+    "publish_fused": _Param(True, "several radars: publish radarsfd/fused_occupancy in fused_frame", read_only=True),
+    "fused_frame": _Param("base_link", "several radars: frame of the fused occupancy grid", read_only=True),
+    "fused_resolution_m": _Param(0.05, "several radars: fused grid cell size, metres", 0.01, 1.0, read_only=True),
+    "fused_size_m": _Param(20.0, "several radars: side of the square fused grid centred on fused_frame, metres",
+                           1.0, 200.0, read_only=True),
+    "fused_rate_hz": _Param(0.0, "several radars: fused grid rate; 0 = the slowest radar's frame rate", 0.0, 100.0,
+                            read_only=True),
 }
+
+#: The section of one radar in a ``radars`` list (``<name>.<key>``); all read at start-up.
+RADAR_PARAMETERS: dict[str, _Param] = {
+    "namespace": _Param("", "namespace of this radar's topics; empty = the radar's name", read_only=True),
+    "adc_topic": _Param("", "16SC2 raw frame input; empty = <namespace>/radar/adc", read_only=True),
+    "heatmap_topic": _Param("", "polar heatmap input; empty = <namespace>/radar/heatmap", read_only=True),
+    "radar_config": _Param("", "this radar's config file; empty = the node's radar_config", read_only=True),
+    "frame_id": _Param("", "frame of this radar's outputs; empty = the input's header.frame_id", read_only=True),
+}
+#: ``<name>.pose``: x y z (m) roll pitch yaw (rad) of the radar in fused_frame; absent = from /tf_static
+POSE_DESCRIPTION = ("x y z (m) roll pitch yaw (rad, fixed axes) of this radar in fused_frame; unset = from "
+                    "/tf_static")
 
 
 def _descriptor(name: str, spec: _Param) -> ParameterDescriptor:
@@ -160,23 +183,26 @@ def _descriptor(name: str, spec: _Param) -> ParameterDescriptor:
     return d
 
 
-class _Frame(NamedTuple):
-    """A validated frame waiting for the worker."""
+def _declare_array(node: Node, name: str, kind: Parameter.Type, description: str) -> list[Any]:
+    """Declare a read-only array parameter that may stay unset; its value, or [] when unset."""
+    node.declare_parameter(name, kind, ParameterDescriptor(name=name, description=description, read_only=True))
+    try:
+        return list(node.get_parameter(name).value)
+    except ParameterUninitializedException:
+        return []
 
-    kind: str  # "adc" or "heatmap"
-    data: np.ndarray  # cube (chirp, rx, sample) or BEV (256, 64)
-    header: Header
-    received: float  # time.monotonic() at arrival
 
+class _Unstarted(NamedTuple):
+    """A radar of the list that could not start, and why (its /diagnostics status says so)."""
 
-#: ``create_publisher``-like callable: the plain node's, or the lifecycle node's lifecycle publishers
-PublisherFactory = Callable[..., Any]
+    spec: RadarSpec
+    reason: str
 
 
 class Densifier:
     """The frame path of a densify node, in steps a plain or a managed node calls.
 
-    ``load`` (model, radar config, worker thread) -> ``open_outputs`` -> ``open_inputs`` ->
+    ``load`` (model, radar configs, worker thread) -> ``open_outputs`` -> ``open_inputs`` ->
     ``start_diagnostics``; and back: ``stop_diagnostics`` / ``close_inputs`` (no more frames, model
     kept) -> ``close_outputs`` -> ``unload`` (model freed). Parameters are declared at construction.
     """
@@ -185,63 +211,139 @@ class Densifier:
         self.node = node
         for name, spec in PARAMETERS.items():
             node.declare_parameter(name, spec.default, _descriptor(name, spec))
+        self.specs = self._declare_radars()
         node.add_on_set_parameters_callback(self._on_set_parameters)
         self.processor: FrameProcessor | None = None
-        self.health: FrameHealth | None = None
-        self.inputs: list[Any] = []  # subscriptions, made in open_inputs
-        self.points_pub = self.occupancy_pub = self.bev_pub = self.diagnostics_pub = None
+        self.channels: list[RadarChannel] = []
+        self.unstarted: list[_Unstarted] = []
+        self.fused: FusedGrid | None = None
+        self.diagnostics_pub = None
         self.diagnostics_timer = None
         self._publish_bev = bool(node.get_parameter("publish_bev").value)
+        self._publish_scan = bool(node.get_parameter("publish_scan").value)
         self._frame_id = str(node.get_parameter("frame_id").value)
+        self._batch_window_s = float(node.get_parameter("batch_window_s").value)
         self._model_label = ""
-        self._lock = threading.Lock()
-        self._cv = threading.Condition(self._lock)
-        self._pending: _Frame | None = None
+        self.cv = threading.Condition()
         self._stop = False
         self._worker: threading.Thread | None = None
-        self._last_timings: dict[str, float] = {}
-        self._last_logged: dict[str, float] = {}
 
     def _param(self, name: str) -> Any:
         return self.node.get_parameter(name).value
 
+    @property
+    def multi(self) -> bool:
+        """Whether the node runs a ``radars`` list (topics under namespaces, a fused grid)."""
+        return bool(self.specs) and bool(self.specs[0].name)
+
+    # ------------------------------------------------------------------ radars
+    def _declare_radars(self) -> list[RadarSpec]:
+        """The radars the parameters name: one unnamed radar on the node's own topics, or the ``radars`` list."""
+        names = _declare_array(self.node, "radars", Parameter.Type.STRING_ARRAY,
+                               "names of the radars this node densifies, each with a parameter section "
+                               "<name>.{namespace, adc_topic, heatmap_topic, radar_config, frame_id, pose}; "
+                               "empty = one radar on radar/adc")
+        if not names:
+            return [RadarSpec("", "", INPUT_TOPICS[0], INPUT_TOPICS[1], "", "", None)]
+        bad = [n for n in names if not isinstance(n, str) or not n or not n.replace("_", "").isalnum()]
+        if bad or len(set(names)) != len(names):
+            raise ConfigError(f"radars: expected distinct names of letters, digits and '_', got {names}")
+        specs = []
+        for name in names:
+            values = {}
+            for key, spec in RADAR_PARAMETERS.items():
+                full = f"{name}.{key}"
+                self.node.declare_parameter(full, spec.default, _descriptor(full, spec))
+                values[key] = str(self.node.get_parameter(full).value)
+            pose = _declare_array(self.node, f"{name}.pose", Parameter.Type.DOUBLE_ARRAY, POSE_DESCRIPTION)
+            namespace = (values["namespace"] or name).strip("/")
+            ns_topic = lambda relative: f"{namespace}/{relative}"  # noqa: E731
+            specs.append(RadarSpec(
+                name=name, namespace=namespace,
+                adc_topic=values["adc_topic"] or ns_topic(INPUT_TOPICS[0]),
+                heatmap_topic=values["heatmap_topic"] or ns_topic(INPUT_TOPICS[1]),
+                radar_config=values["radar_config"], frame_id=values["frame_id"],
+                pose=tuple(float(v) for v in pose) if pose else None,
+            ))
+        return specs
+
+    def _check_radar(self, spec: RadarSpec, started: list[RadarChannel], default: RadarConfig) -> RadarConfig:
+        """The radar's config, after the checks that would make it clash with the radars already started."""
+        if spec.pose is not None and (len(spec.pose) != 6 or not all(math.isfinite(v) for v in spec.pose)):
+            raise ConfigError(f"{spec.name}.pose: expected 6 finite numbers x y z roll pitch yaw, got {list(spec.pose)}")
+        mine = {self.node.resolve_topic_name(t): t for t in (spec.adc_topic, spec.heatmap_topic)}
+        for other in started:
+            for topic in other.input_topics:
+                if self.node.resolve_topic_name(topic) in mine:
+                    raise ConfigError(f"input topic {self.node.resolve_topic_name(topic)} is also radar "
+                                      f"'{other.label}''s: give each radar its own {spec.name}.adc_topic / "
+                                      f"heatmap_topic")
+            if spec.frame_id and spec.frame_id == other.spec.frame_id:
+                raise ConfigError(f"frame_id {spec.frame_id!r} is also radar '{other.label}''s: two radars need "
+                                  f"two frames")
+        path = spec.radar_config or str(self._param("radar_config"))
+        return load_radar_config(path) if path else default
+
     # ------------------------------------------------------------------ model
     def load(self) -> None:
-        """Load the radar config and the model and start the worker; raises RadarSFDError naming the problem."""
+        """Load the model and every radar and start the worker; raises RadarSFDError naming the problem.
+
+        With a ``radars`` list, a radar that cannot start is left out (logged, and named in its
+        /diagnostics status); only when none can start does this raise.
+        """
         p = {name: self._param(name) for name in PARAMETERS}
-        config = load_radar_config(p["radar_config"]) if p["radar_config"] else default_radar_config()
+        check_input_reliability(p["input_reliability"])
+        default = load_radar_config(p["radar_config"]) if p["radar_config"] else default_radar_config()
         t0 = time.perf_counter()
         with warnings.catch_warnings():  # the fallback is reported once, through the node's logger
             warnings.simplefilter("ignore", BackendFallbackWarning)
             self.processor = FrameProcessor(
-                p["model_dir"] or None, config, backend=p["backend"], device=p["device"], dtype=p["dtype"],
+                p["model_dir"] or None, default, backend=p["backend"], device=p["device"], dtype=p["dtype"],
                 **self._settings_from(p, defaults=True),
             )
         if self.processor.backend.fallback_reason:
             self.node.get_logger().warning(f"backend auto: using torch, not onnxruntime: {self.processor.backend.fallback_reason}")
         self._model_label = str(self.processor.model_dir or self.processor.model_name)
+        self.channels, self.unstarted = [], []
+        for spec in self.specs:
+            try:
+                config = self._check_radar(spec, self.channels, default) if self.multi else default
+            except (RadarSFDError, ValueError, OSError) as exc:
+                self.unstarted.append(_Unstarted(spec, str(exc)))
+                self.node.get_logger().error(f"radar '{spec.name}' not started: {exc}")
+                continue
+            channel = RadarChannel(self, spec, config)
+            if not self.multi:
+                channel.frame_id = self._frame_id
+            self.channels.append(channel)
+        if not self.channels:
+            raise ConfigError("no radar could start: " + "; ".join(f"{u.spec.name}: {u.reason}" for u in self.unstarted))
+        radars = ", ".join(f"{c.label} ({c.radar_config.name})" for c in self.channels) if self.multi \
+            else self.channels[0].radar_config.name
         self.node.get_logger().info(
             f"loaded model {self.processor.model_name} ({self._model_label}) in {time.perf_counter() - t0:.1f} s; "
-            f"radar {config.name}; backend {self.processor.backend.name} on {self.processor.backend.device}, "
+            f"radar {radars}; backend {self.processor.backend.name} on {self.processor.backend.device}, "
             f"{self.processor.precision}; settings {self.processor.settings._asdict()}"
         )
-        self.health = FrameHealth(config.frame_period_s, time.monotonic(), rate_window_s=RATE_WINDOW_S,
-                                  input_timeout_s=float(p["input_timeout_s"]))
+        if self.multi and p["publish_fused"]:
+            self.fused = FusedGrid(self)
         self._stop = False
         self._worker = threading.Thread(target=self._work, name="densify_worker", daemon=True)
         self._worker.start()
 
     def unload(self) -> None:
-        """Stop the worker (it finishes the frame in hand, at most one inference) and free the model."""
-        with self._cv:
+        """Stop the worker (it finishes the frames in hand, at most one inference) and free the model."""
+        with self.cv:
             self._stop = True
-            self._pending = None
-            self._cv.notify_all()
+            for channel in self.channels:
+                channel.pending = None
+            self.cv.notify_all()
         if self._worker is not None and self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(timeout=30.0)
         self._worker = None
         if self.processor is not None:
             self.processor = None
+            self.channels = []
             gc.collect()
             self.node.get_logger().info("model unloaded")
 
@@ -249,40 +351,41 @@ class Densifier:
     def loaded(self) -> bool:
         return self.processor is not None
 
+    @property
+    def health(self):
+        """The first radar's :class:`FrameHealth` (a node's only radar)."""
+        return self.channels[0].health
+
     # ------------------------------------------------------------------ topics
     def open_outputs(self, create_publisher: PublisherFactory) -> None:
         """Create the output publishers with ``create_publisher`` (plain or lifecycle)."""
-        self.points_pub = create_publisher(PointCloud2, "radarsfd/points", POINTS_QOS)
-        self.occupancy_pub = create_publisher(OccupancyGrid, "radarsfd/occupancy", OCCUPANCY_QOS)
-        self.bev_pub = create_publisher(Image, "radarsfd/bev", BEV_QOS)
+        for channel in self.channels:
+            channel.open_outputs(create_publisher)
+        if self.fused is not None:
+            self.fused.open(create_publisher)
         self.diagnostics_pub = create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
 
     def close_outputs(self, destroy_publisher: Callable[[Any], Any]) -> None:
-        for pub in (self.points_pub, self.occupancy_pub, self.bev_pub, self.diagnostics_pub):
-            if pub is not None:
-                destroy_publisher(pub)
-        self.points_pub = self.occupancy_pub = self.bev_pub = self.diagnostics_pub = None
+        for channel in self.channels:
+            channel.close_outputs(destroy_publisher)
+        if self.fused is not None:
+            self.fused.close(destroy_publisher)
+        if self.diagnostics_pub is not None:
+            destroy_publisher(self.diagnostics_pub)
+        self.diagnostics_pub = None
 
     def open_inputs(self) -> None:
-        """Create every input subscription (the one place inputs are made); SensorDataQoS, overridable."""
-        overrides = QoSOverridingOptions.with_default_policies()
-        self.inputs = [
-            self.node.create_subscription(Image, "radar/adc", self._on_adc, qos_profile_sensor_data,
-                                          qos_overriding_options=overrides),
-            self.node.create_subscription(Image, "radar/heatmap", self._on_heatmap, qos_profile_sensor_data,
-                                          qos_overriding_options=overrides),
-            *open_driver_inputs(self),  # a driver's own message types (radarsfd_ros.driver_inputs)
-        ]
+        """Create every radar's input subscriptions."""
+        for channel in self.channels:
+            channel.open_inputs(str(self._param("input_reliability")))
 
     def close_inputs(self) -> None:
-        """Destroy the subscriptions and forget a waiting frame: nothing more is published."""
-        for sub in self.inputs:
-            self.node.destroy_subscription(sub)
-        self.inputs = []
-        with self._cv:
-            self._pending = None
-        if self.health is not None:
-            self.health.reset_stream()
+        """Destroy the subscriptions and forget waiting frames: nothing more is published."""
+        for channel in self.channels:
+            channel.close_inputs()
+        with self.cv:
+            for channel in self.channels:
+                channel.pending = None
 
     def start_diagnostics(self) -> None:
         # steady clock: diagnostics keep coming while a simulated /clock is paused or absent
@@ -330,117 +433,105 @@ class Densifier:
                 self.processor.update(**changes)
         if "publish_bev" in values:
             self._publish_bev = bool(values["publish_bev"])
+        if "publish_scan" in values:
+            self._publish_scan = bool(values["publish_scan"])
         if "frame_id" in values:
             self._frame_id = str(values["frame_id"])
+            if not self.multi:
+                for channel in self.channels:
+                    channel.frame_id = self._frame_id
         ours = {k: v for k, v in values.items() if k in PARAMETERS}
         if ours and self.processor is not None:
             self.node.get_logger().info(f"parameters changed: {ours}")
         return SetParametersResult(successful=True)
 
-    # ------------------------------------------------------------------ input
-    def _reject(self, topic: str, exc: Exception) -> None:
-        text = f"{topic}: frame rejected: {exc}"
-        self.health.rejected_frame(topic, text)
-        # throttled per topic and problem (the message without its numbers), so each kind shows up
-        self._log_throttled(f"{topic}/{re.sub(r'[-+.0-9e]+', '#', str(exc))[:80]}", text)
-
-    def _log_throttled(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if len(self._last_logged) > _MAX_THROTTLE_KEYS:  # keys hold sender-chosen text: keep the dict bounded
-            self._last_logged.clear()
-        if now - self._last_logged.get(key, -np.inf) >= ERROR_THROTTLE_S:
-            self._last_logged[key] = now
-            self.node.get_logger().error(text)
-
-    def submit(self, kind: str, data: np.ndarray, header: Header, received: float) -> None:
-        """Hand a validated frame to the worker (latest frame wins: a waiting one counts as dropped)."""
-        try:  # the stamp policy: an output is never stamped 0
-            header = stamped_header(self.node, header, str(self._param("stamp_source")))
-        except ConfigError as exc:
-            self._reject(INPUT_TOPICS[0] if kind == "adc" else INPUT_TOPICS[1], exc)
-            return
-        with self._cv:
-            if self._pending is not None:
-                self.health.dropped_frame()
-            self._pending = _Frame(kind, data, header, received)
-            self._cv.notify()
-
-    def _on_adc(self, msg: Image) -> None:
-        received = time.monotonic()
-        self.health.arrived(received, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        try:
-            cube = cube_from_image(msg, self.processor.radar_config)
-        except ValueError as exc:
-            self._reject("radar/adc", exc)
-            return
-        self.submit("adc", cube, msg.header, received)
-
-    def _on_heatmap(self, msg: Image) -> None:
-        received = time.monotonic()
-        self.health.arrived(received)
-        try:
-            bev = bev_from_image(msg)
-        except ValueError as exc:
-            self._reject("radar/heatmap", exc)
-            return
-        self.submit("heatmap", bev, msg.header, received)
-
     # ------------------------------------------------------------------ worker
+    def offer(self, channel: RadarChannel, frame: PendingFrame) -> None:
+        """A radar's validated frame for the worker; it replaces that radar's waiting frame (counted dropped)."""
+        with self.cv:
+            if channel.pending is not None:
+                channel.health.dropped_frame()
+            channel.pending = frame
+            self.cv.notify()
+
+    def _take_batch(self) -> list[tuple[RadarChannel, PendingFrame]] | None:
+        """Wait for a frame, then up to ``batch_window_s`` after it for the other radars'; None when stopping."""
+        with self.cv:
+            while not self._stop and not any(c.pending for c in self.channels):
+                self.cv.wait()
+            if not self._stop and len(self.channels) > 1 and self._batch_window_s > 0:
+                deadline = min(c.pending.received for c in self.channels if c.pending) + self._batch_window_s
+                while not self._stop and not all(c.pending for c in self.channels):
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        break
+                    self.cv.wait(left)
+            if self._stop:
+                return None
+            batch = [(c, c.pending) for c in self.channels if c.pending is not None]
+            for channel, _ in batch:
+                channel.pending = None
+            return batch
+
     def _work(self) -> None:
         processor = self.processor
-        while True:
-            with self._cv:
-                while self._pending is None and not self._stop:
-                    self._cv.wait()
-                if self._stop:
-                    return
-                frame, self._pending = self._pending, None
-            topic = "radar/adc" if frame.kind == "adc" else "radar/heatmap"
+        while (batch := self._take_batch()) is not None:
+            frames = [BatchFrame(f.kind, f.data, c.radar_config if f.kind == "adc" else None) for c, f in batch]
             try:
-                result = (processor.process_adc(frame.data) if frame.kind == "adc"
-                          else processor.densify_bev(frame.data))
-                self._publish(result, frame)
-            except ValueError as exc:  # a frame the core refuses (RadarSFDError derive from it)
-                self._reject(topic, exc)
-            except Exception as exc:  # never let one frame end the worker; /diagnostics says ERROR
-                text = f"{topic}: processing failed: {type(exc).__name__}: {exc}"
-                self.health.failed_frame(text)
-                self._log_throttled(f"worker/{type(exc).__name__}", text)
-
-    def _publish(self, result: FrameResult, frame: _Frame) -> None:
-        frame_id = self._frame_id or frame.header.frame_id or FALLBACK_FRAME_ID
-        header = Header(stamp=frame.header.stamp, frame_id=frame_id)
-        if self.points_pub is None:  # outputs closed while the frame was in hand
-            return
-        self.points_pub.publish(pointcloud2_from_points(result.points, result.intensity, header))
-        self.occupancy_pub.publish(occupancy_grid_from_array(result.occupancy, header))
-        if self._publish_bev:
-            self.bev_pub.publish(image_from_bev(result.bev, header))
-        self.health.processed_frame((time.monotonic() - frame.received) * 1e3)
-        with self._lock:
-            self._last_timings = dict(result.timings._asdict(), points=len(result.points))
+                results = processor.process_batch(frames, return_errors=True)
+            except Exception as exc:  # never let a batch end the worker; each radar's /diagnostics says ERROR
+                results = [exc] * len(batch)
+            for (channel, frame), result in zip(batch, results):
+                topic = channel.input_topics[0 if frame.kind == "adc" else 1]
+                if isinstance(result, ValueError):  # a frame the core refuses (RadarSFDError derive from it)
+                    channel.reject(topic, result)
+                    continue
+                if isinstance(result, Exception):
+                    channel.failed(topic, result)
+                    continue
+                try:
+                    header = channel.publish(result, frame, self._publish_bev, self._publish_scan)
+                except Exception as exc:
+                    channel.failed(topic, exc)
+                    continue
+                channel.last_timings["batch_size"] = len(batch)  # frames that shared this model call
+                if header is not None and self.fused is not None:
+                    self.fused.offer(channel, result.occupancy, header)
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics_status(self) -> tuple[str, str, dict[str, Any]]:
-        """(level, message, values) of /diagnostics now: :class:`FrameHealth` plus model and settings."""
-        status = self.health.status(time.monotonic(), inputs=" or ".join(INPUT_TOPICS))
-        values = dict(status.values)
-        with self._lock:
-            values.update({f"last_{key}": value for key, value in self._last_timings.items()})
+        """(level, message, values) of the first radar's status: :class:`FrameHealth` plus model and settings."""
+        return self._radar_status(self.channels[0], time.monotonic())
+
+    def _radar_status(self, channel: RadarChannel, now: float) -> tuple[str, str, dict[str, Any]]:
+        level, message, values = channel.status(now)
         s = self.processor.settings
         values.update(model=self.processor.model_name, model_dir=self._model_label, steps=s.steps,
                       samples=s.samples, point_threshold=s.point_threshold,
                       point_threshold_far="constant" if s.point_threshold_far is None else s.point_threshold_far,
                       seed=s.seed)
-        return status.level, status.message, values
+        return level, message, values
+
+    def statuses(self) -> list[tuple[str, str, str, str, dict[str, Any]]]:
+        """Every /diagnostics status: one per radar (left-out radars ERROR with the reason), the fused grid."""
+        now = time.monotonic()
+        node = self.node.get_name()
+        out = []
+        for channel in self.channels:
+            level, message, values = self._radar_status(channel, now)
+            name = f"{node}: {channel.label} densification" if channel.label else f"{node}: densification"
+            out.append((level, name, channel.radar_config.name, message, values))
+        for u in self.unstarted:
+            out.append(("error", f"{node}: {u.spec.name} densification", u.spec.name,
+                        f"not started: {u.reason}", {"radar": u.spec.name}))
+        if self.fused is not None:
+            out.append(self.fused.status(now))
+        return out
 
     def publish_diagnostics(self) -> None:
         if self.processor is None or self.diagnostics_pub is None:
             return
-        level, message, values = self.diagnostics_status()
-        name = f"{self.node.get_name()}: densification"
-        status = (level, name, self.processor.radar_config.name, message, values)
-        self.diagnostics_pub.publish(diagnostic_array(self.node.get_clock().now().to_msg(), [status]))
+        self.diagnostics_pub.publish(diagnostic_array(self.node.get_clock().now().to_msg(), self.statuses()))
 
 
 class DensifyNode(Node):

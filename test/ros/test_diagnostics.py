@@ -81,11 +81,14 @@ def stream(probe: Probe, cube: np.ndarray, seconds: float, stamp_ns: int, stride
 
 def test_stale_loss_warning_ok_and_stale_again(node, probe, sim_frames):
     cube = sim_frames[0].cube
-    probe.spin_until(lambda: any(densify_status(m) and densify_status(m).level == DiagnosticStatus.STALE
-                                 for m in probe.messages("/diagnostics")), TIMEOUT_S + 10, "STALE before any frame", node)
+    # started, a publisher matched, nothing sent yet: ERROR naming the fix (frames lost on the way or a stalled driver)
+    probe.spin_until(lambda: any(densify_status(m) and densify_status(m).level == DiagnosticStatus.ERROR
+                                 for m in probe.messages("/diagnostics")), TIMEOUT_S + 10, "ERROR before any frame", node)
     s = next(densify_status(m) for m in probe.messages("/diagnostics")
-             if densify_status(m) and densify_status(m).level == DiagnosticStatus.STALE)
-    assert "no frame" in s.message, s  # started, nothing sent yet
+             if densify_status(m) and densify_status(m).level == DiagnosticStatus.ERROR)
+    assert "no frame" in s.message and "matched" in s.message, s
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" in s.message and "fastdds_large_frames.xml" in s.message, s
+    assert values(s)["matched_publishers"] == "1", values(s)
     assert s.hardware_id == "awr1843_radarhd"
 
     # every other frame missing on the way (stamps two radar periods apart)
@@ -109,15 +112,22 @@ def test_stale_loss_warning_ok_and_stale_again(node, probe, sim_frames):
     accounted = int(v["frames_processed"]) + int(v["frames_dropped"]) + int(v["frames_rejected"])
     assert int(v["frames_received"]) - accounted in (0, 1, 2), v  # up to one waiting and one in inference
 
-    # input stops: STALE after the timeout, the reported rate falls instead of freezing
+    # input stops, the publisher still matched: ERROR after the timeout, the reported rate falls instead of freezing
     t_stop = time.monotonic()
     probe.spin_for(TIMEOUT_S + 1.5)
     s = status_after(probe, time.monotonic())
     v2 = values(s)
-    assert s.level == DiagnosticStatus.STALE and "no new frame" in s.message, s
+    assert s.level == DiagnosticStatus.ERROR and "no new frame" in s.message and "matched" in s.message, s
     assert float(v2["seconds_since_last_frame"]) >= TIMEOUT_S
     assert float(v2["input_rate_hz"]) < float(v["input_rate_hz"]), (v["input_rate_hz"], v2["input_rate_hz"])
     assert time.monotonic() - t_stop < 10
+
+    # the publisher leaves: nobody publishes, STALE
+    probe.node.destroy_publisher(probe.adc)
+    end = time.monotonic() + 15
+    while (s := status_after(probe, time.monotonic(), process=node)).level != DiagnosticStatus.STALE:
+        assert time.monotonic() < end, f"no STALE once no publisher is matched: {s}"
+    assert "no new frame" in s.message and values(s)["matched_publishers"] == "0", s
 
 
 def test_inference_failure_is_error_then_recovers(rclpy_context, tiny_model_dir):
@@ -160,14 +170,14 @@ def test_inference_failure_is_error_then_recovers(rclpy_context, tiny_model_dir)
             status = newest(after)
             return status is not None and status.level == level
 
-        processor.densify_bev = out_of_memory  # the one injected fault: inference raises
+        processor.process_batch = out_of_memory  # the one injected fault: the worker's model call raises
         t0 = time.monotonic()
         spin_until(lambda: sends_until(DiagnosticStatus.ERROR, t0), 20, "ERROR on /diagnostics")
         s = newest(t0)
         assert "inference failed" in s.message and "injected" in s.message, s.message
         assert int(values(s)["frames_failed"]) >= 1
 
-        del processor.densify_bev  # the real pipeline again: the next frame clears the error
+        del processor.process_batch  # the real pipeline again: the next frame clears the error
         t1 = time.monotonic()
         spin_until(lambda: sends_until(DiagnosticStatus.OK, t1), 30, "OK after a good frame")
         assert int(values(newest(t1))["frames_processed"]) >= 1
