@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from radarsfd_core.errors import AdcFormatError, BevFormatError, CheckpointError, ConfigError
 from radarsfd_core.frame_processing import (
+    BatchFrame,
     OCCUPIED_MIN,
     FrameProcessor,
     confidence_from_ensemble,
@@ -167,3 +170,32 @@ def test_a_ramp_publishes_exactly_the_pixels_above_their_rows_threshold(cube):
     assert len(r.points) == int(expected.sum()) and r.settings.point_threshold_far == 0.9
     constant = FrameProcessor(make_tiny_pipeline(0), point_threshold=0.1).process_adc(cube)
     assert len(constant.points) > len(r.points)
+
+
+def test_process_batch_of_several_radars_equals_each_frame_alone_and_isolates_a_bad_one():
+    """Two radars with different configs in one model call: each frame gets exactly what it gets alone."""
+    shipped = FrameProcessor(None, backend="onnxruntime", torch_threads=1)  # zero-init single step: batchable
+    assert shipped.can_batch()
+    awr = default_radar_config()
+    short = dataclasses.replace(awr, num_loops=awr.num_loops // 2)  # another radar: half the chirps
+    cubes = [point_target_cube(awr, [(3.0, 0.4, 800.0)], noise_std=4.0, seed=1),
+             point_target_cube(short, [(5.0, -0.3, 600.0)], noise_std=4.0, seed=2)]
+    frames = [BatchFrame("adc", cubes[0]), BatchFrame("adc", cubes[1], short), BatchFrame("bev", radar_bev(cubes[0], awr))]
+    batched = shipped.process_batch(frames)
+    alone = [shipped.process_adc(cubes[0]), FrameProcessor(shipped.pipeline, short, torch_threads=1).process_adc(cubes[1]),
+             shipped.densify_bev(radar_bev(cubes[0], awr))]
+    for b, a in zip(batched, alone):  # bit for bit with ONNX Runtime
+        np.testing.assert_array_equal(b.bev, a.bev)
+        np.testing.assert_array_equal(b.points, a.points)
+        np.testing.assert_array_equal(b.occupancy.data, a.occupancy.data)
+    assert not np.array_equal(batched[0].bev, batched[1].bev)
+    assert batched[1].timings.preprocess_ms > 0 and batched[2].timings.preprocess_ms == 0
+    # a cube that does not match its radar: its slot holds the error, the others still come out
+    bad = [BatchFrame("adc", cubes[0]), BatchFrame("adc", cubes[0], short)]
+    with pytest.raises(AdcFormatError):
+        shipped.process_batch(bad)
+    out = shipped.process_batch(bad, return_errors=True)
+    assert isinstance(out[1], AdcFormatError) and "shape" in str(out[1])
+    np.testing.assert_array_equal(out[0].bev, alone[0].bev)
+    with pytest.raises(BevFormatError, match="kind"):
+        shipped.process_batch([BatchFrame("cube", cubes[0])])
