@@ -25,22 +25,41 @@ under its centre and every source cell whose centre lands inside it, as
 coarser or rotated fused grid; unknown (-1) source cells contribute nothing (-1 is below every
 known value, so it wins the maximum only where the source knows none of the cells).
 
-Combination, in log-odds with a 0.5 prior: ``l = sum over the sources that know the cell of
-logit(clip(v / 100, *clamp))``, published as ``rint(100 * sigmoid(l))`` (0..100), -1 where no
-source knows the cell. A cell one radar sees free and another occupied is thus weighed, not
-overwritten by whichever came last. With one source the output is its grid clipped to the clamp
-(``sigmoid(logit(p)) = p``): 0 reads 12 and 100 reads 97 with the default clamp.
+Combination: an inverse sensor model in octomap's terms, then log-odds with a 0.5 prior. A radar's
+own grid reads > 50 on every cell holding a densified point (a hit:
+:func:`radarsfd_core.postprocess.occupancy_probability` puts every such cell at 51 or more) and
+0..50 on every other cell in view (a miss). A source value ``v`` becomes the probability
+``p = clip(v / 100, miss, 0.5)`` for a miss (``v <= 50``) and ``p = clip(v / 100, hit, p_max)`` for
+a hit (``v > 50``), the defaults octomap's ``prob_miss`` 0.4, ``prob_hit`` 0.7 and
+``clamping_thres_max`` 0.97 (logit -0.41, 0.85 and 3.48). The fused cell is ``l = sum over the
+sources that know the cell of logit(p)``, published as ``rint(100 * sigmoid(l))`` (0..100), -1
+where no source knows the cell. A cell one radar sees free and another occupied is thus weighed,
+not overwritten by whichever came last. With one source the output is ``p`` itself
+(``sigmoid(logit(p)) = p``): its misses read 40..50 (0..40 all read 40), its hits 70..97 (51..70
+all read 70, 98..100 read 97); 50 is no evidence either way.
 
-The default clamp is octomap's (0.12, 0.97), on purpose asymmetric: a radar grid's "free" is weak
-evidence (every in-view cell without a return reads 0, including cells behind a wall and surfaces
-that reflect the beam away: there is no ray casting), while a return is strong evidence. So one
-confident free view (0: logit -1.99) pulls one confident occupied view (100: logit 3.48) down to
-82, still occupied; a return of 89 or more survives one free view; two free views outvote one
-return (38). A symmetric clamp such as (0.03, 0.97) would make that first case exactly 50. Both
-bounds must be inside (0, 1) because 0 and 1 are infinite log-odds: one radar would veto the others.
-The clamp also caps what one radar can say: a nav2 StaticLayer reading this grid needs its
-``lethal_cost_threshold`` at or below the occupied values it should treat as lethal (the default
-100 is reached only where two radars agree strongly).
+Why a model and not the values as they are. A radar grid's miss is weak evidence: every in-view
+cell without a return reads 0, including cells behind a wall (there is no ray casting) and surfaces
+that reflect the beam away; a return is the evidence navigation needs. The shipped model's occupied
+cells (measured on simulated radars) mostly read just above 50 (51..70: logit 0.04..0.85) while its
+free cells read 0, so with one clamp for every value (octomap's (0.12, 0.97), 0 -> logit -1.99) a
+wall one radar sees (60) and a second radar, seeing it one cell off, calls free (0) fused to 17:
+the wall was gone. With the hit floor and the miss cap one hit against one miss stays occupied
+(0.85 - 0.41 = 0.44 -> 61), against two misses it is about even (0.04 -> 51), three misses outvote
+it (-0.37 -> 41); two hits read 84, a hit of 90 against a miss 86, two misses 31, three misses 23.
+``p_max`` keeps a hit finite (0 and 1 are infinite log-odds: one radar would veto the others) and
+caps what one radar can say.
+
+Reading the grid in nav2. The costmap's ``lethal_cost_threshold`` (default 100), against which
+its StaticLayer compares each known value, is never reached by one radar (``p_max`` caps it at 97),
+nor by hits at the typical 70 short of seven radars agreeing; at or below 70 (e.g. 65) it marks a
+lone radar's hits lethal, at or below 61 also a hit that one other radar calls a miss. With
+``trinary_costmap`` (default true) every known value below the threshold is free space, so the
+misses' 40..50 read free; with it false a value costs ``value / threshold * 254``, which puts
+40..50 at 156..195 with a threshold of 65, far from free. nav2's map_saver in trinary mode saves
+values at or below ``free_thresh_default * 100`` (default 0.25: 25) as free and at or above
+``occupied_thresh_default * 100`` (default 0.65: 65) as occupied, the rest as unknown: one radar's
+misses are saved as free only with ``free_thresh_default`` at 0.5 or more.
 
 Cost. Every (source, transform, source-grid geometry) has index tables built once (cells grouped
 by how many source cells they take, as in :class:`geometry.OccupancyLookup`), so a source's
@@ -65,10 +84,16 @@ import numpy as np
 from radarsfd_core.errors import BevFormatError, ConfigError, RadarSFDError
 from radarsfd_core.radar.geometry import OccupancyGridArray
 
-__all__ = ["DEFAULT_CLAMP", "MAX_CELLS", "MAX_TILT_DEG", "FusedGridSpec", "OccupancyFusion", "UnknownSourceError"]
+__all__ = ["DEFAULT_HIT", "DEFAULT_MISS", "DEFAULT_P_MAX", "MAX_CELLS", "MAX_TILT_DEG", "FusedGridSpec",
+           "OccupancyFusion", "UnknownSourceError"]
 
-#: octomap's clamping bounds (module docstring: why asymmetric)
-DEFAULT_CLAMP = (0.12, 0.97)
+#: the probability of a source value <= 50 (a miss) is at least this and at most 0.5: octomap's prob_miss
+#: (module docstring: the inverse sensor model and why)
+DEFAULT_MISS = 0.4
+#: the probability of a source value > 50 (a hit) is at least this: octomap's prob_hit
+DEFAULT_HIT = 0.7
+#: and at most this: octomap's clamping_thres_max
+DEFAULT_P_MAX = 0.97
 #: the largest tilt of a radar's grid plane from the target's ground plane (module docstring)
 MAX_TILT_DEG = 60.0
 #: the largest fused grid accepted (e.g. 100 m x 100 m at 0.02 m): a typo in the resolution would
@@ -183,11 +208,27 @@ def _resolve_spec(spec: FusedGridSpec) -> _Geometry:
     return _Geometry((n_y, n_x), origin, res)
 
 
-def _check_clamp(clamp: object) -> tuple[float, float]:
-    low, high = _pair(clamp, "clamp", ConfigError, "a (low, high) pair of probabilities")
-    if not 0.0 < low <= 0.5 <= high < 1.0:
-        raise ConfigError(f"clamp: expected 0 < low <= 0.5 <= high < 1 (0 and 1 are infinite log-odds), got {clamp!r}")
-    return low, high
+def _check_sensor_model(miss: object, hit: object, p_max: object) -> tuple[float, float, float]:
+    """``(miss, hit, p_max)`` as floats, ``0 < miss <= 0.5 < hit <= p_max < 1``; ConfigError naming a bad one."""
+    miss_, hit_, p_max_ = (_finite_float(v, name, ConfigError) for v, name in ((miss, "miss"), (hit, "hit"),
+                                                                              (p_max, "p_max")))
+    if not 0.0 < miss_ <= 0.5:
+        raise ConfigError(f"miss: expected 0 < miss <= 0.5 (a miss is at most even odds; 0 is an infinite log-odds), "
+                          f"got {miss!r}")
+    if not 0.5 < hit_ < 1.0:
+        raise ConfigError(f"hit: expected 0.5 < hit < 1 (a hit is better than even odds), got {hit!r}")
+    if not p_max_ < 1.0:
+        raise ConfigError(f"p_max: expected p_max < 1 (1 is an infinite log-odds), got {p_max!r}")
+    if hit_ > p_max_:
+        raise ConfigError(f"hit = {hit!r} is above p_max = {p_max!r}: expected hit <= p_max (p_max caps every hit)")
+    return miss_, hit_, p_max_
+
+
+def _value_log_odds(miss: float, hit: float, p_max: float) -> np.ndarray:
+    """The log-odds of every source value 0..100 under the inverse sensor model (module docstring)."""
+    values = np.arange(101)
+    p = np.where(values <= 50, np.clip(values / 100.0, miss, 0.5), np.clip(values / 100.0, hit, p_max))
+    return np.log(p) - np.log1p(-p)
 
 
 def _check_transform(source: str, transform: object) -> np.ndarray:
@@ -331,12 +372,12 @@ class OccupancyFusion:
     kept and placed then), so the node may start before tf has every mount.
     """
 
-    def __init__(self, spec: FusedGridSpec, *, clamp: tuple[float, float] = DEFAULT_CLAMP) -> None:
+    def __init__(self, spec: FusedGridSpec, *, miss: float = DEFAULT_MISS, hit: float = DEFAULT_HIT,
+                 p_max: float = DEFAULT_P_MAX) -> None:
         self._spec = spec
         self._grid = _resolve_spec(spec)
-        self._clamp = _check_clamp(clamp)
-        p = np.clip(np.arange(101) / 100.0, *self._clamp)
-        self._log_odds = np.log(p) - np.log1p(-p)  # of every cell value 0..100
+        self._sensor_model = _check_sensor_model(miss, hit, p_max)
+        self._log_odds = _value_log_odds(*self._sensor_model)  # of every cell value 0..100
         self._sources: dict[str, _Source] = {}
         self._fused: np.ndarray | None = None  # the last fused data, while nothing changed
 
@@ -346,9 +387,9 @@ class OccupancyFusion:
         return self._spec
 
     @property
-    def clamp(self) -> tuple[float, float]:
-        """The probability bounds applied to every source value before its log-odds."""
-        return self._clamp
+    def sensor_model(self) -> tuple[float, float, float]:
+        """``(miss, hit, p_max)``: a miss's probability is in ``[miss, 0.5]``, a hit's in ``[hit, p_max]``."""
+        return self._sensor_model
 
     def _source(self, source: str, create: bool) -> _Source:
         if not isinstance(source, str) or not source:

@@ -2,8 +2,8 @@
 
 The expected grids are computed here from the documented rules with plain numpy (the 4 x 4 inverse
 applied to every fused cell centre at the source's height, every source cell centre solved back into
-the target, a per-cell maximum with ``np.maximum.at``, the log-odds sum in float64), not with the
-module's helpers.
+the target, a per-cell maximum with ``np.maximum.at``, the inverse sensor model written out here from
+its documented rule, the log-odds sum in float64), not with the module's helpers or constants.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import pytest
 
 from radarsfd_core.errors import BevFormatError, ConfigError, RadarSFDError
 from radarsfd_core.io.transforms import transform_from_xyz_rpy
-from radarsfd_core.radar.fusion import DEFAULT_CLAMP, FusedGridSpec, OccupancyFusion, UnknownSourceError
+from radarsfd_core.radar import fusion as fusion_module
+from radarsfd_core.radar.fusion import FusedGridSpec, OccupancyFusion, UnknownSourceError
 from radarsfd_core.radar.geometry import OccupancyGridArray
 
 
@@ -30,6 +31,27 @@ def _geometry(spec: FusedGridSpec) -> tuple[tuple[int, int], tuple[float, float]
     centred = (-cols * spec.resolution_m / 2, -rows * spec.resolution_m / 2)
     origin = spec.origin_xy if spec.origin_xy is not None else centred
     return (rows, cols), origin, spec.resolution_m
+
+
+#: the documented defaults (octomap's prob_miss, prob_hit, clamping_thres_max), written out, not imported
+MODEL = (0.4, 0.7, 0.97)
+
+
+def _logit(p: float) -> float:
+    return math.log(p / (1.0 - p))
+
+
+def _percent(log_odds: float) -> int:
+    """What a fused cell publishes for a log-odds sum: rint(100 * sigmoid(l))."""
+    return round(100.0 / (1.0 + math.exp(-log_odds)))
+
+
+def _probability(values: np.ndarray, model: tuple[float, float, float] = MODEL) -> np.ndarray:
+    """The inverse sensor model: a miss (v <= 50) -> clip(v / 100, miss, 0.5), a hit -> clip(v / 100, hit, p_max)."""
+    miss, hit, p_max = model
+    values = np.asarray(values, dtype=np.int64)
+    p = values / 100.0
+    return np.where(values <= 50, np.minimum(np.maximum(p, miss), 0.5), np.minimum(np.maximum(p, hit), p_max))
 
 
 def _grid(data: np.ndarray, resolution: float = 0.05, origin: tuple[float, float] = (0.0, 0.0)) -> OccupancyGridArray:
@@ -67,14 +89,14 @@ def _reference_values(spec: FusedGridSpec, transform: np.ndarray, grid: Occupanc
 
 
 def _reference_fused(spec: FusedGridSpec, sources: list[tuple[np.ndarray, OccupancyGridArray]],
-                     clamp: tuple[float, float] = DEFAULT_CLAMP) -> np.ndarray:
+                     model: tuple[float, float, float] = MODEL) -> np.ndarray:
     """The fused grid (rows, cols) of (transform, grid) sources: log-odds sum, 0.5 prior, -1 unknown."""
     (rows, cols), _, _ = _geometry(spec)
     total, known = np.zeros(rows * cols), np.zeros(rows * cols, dtype=bool)
     for transform, grid in sources:
         values = _reference_values(spec, transform, grid)
         k = values >= 0
-        p = np.clip(values[k] / 100.0, *clamp)
+        p = _probability(values[k], model)
         total[k] += np.log(p / (1 - p))
         known |= k
     out = np.rint(100.0 / (1.0 + np.exp(-total))).astype(np.int64)
@@ -96,10 +118,10 @@ def _cell_of(spec: FusedGridSpec, xy: np.ndarray) -> tuple[int, int]:
     return int(math.floor((xy[1] - oy) / res)), int(math.floor((xy[0] - ox) / res))
 
 
-def _clipped(values: np.ndarray, clamp: tuple[float, float] = DEFAULT_CLAMP) -> np.ndarray:
-    """What one source's known values read after the log-odds round trip: rint(100 * clip(v / 100))."""
+def _alone(values: np.ndarray, model: tuple[float, float, float] = MODEL) -> np.ndarray:
+    """What one source's values read after the log-odds round trip: rint(100 * p(v)), -1 kept."""
     values = np.asarray(values, dtype=np.int64)
-    return np.where(values < 0, -1, np.rint(100 * np.clip(values / 100.0, *clamp)).astype(np.int64))
+    return np.where(values < 0, -1, np.rint(100 * _probability(values, model)).astype(np.int64))
 
 
 def _random_grid(rng: np.random.Generator, shape: tuple[int, int], unknown: float = 0.2) -> np.ndarray:
@@ -123,21 +145,31 @@ def test_default_spec_is_a_robot_centred_20_m_square_at_5_cm():
 
 # --- one source: the log-odds round trip ----------------------------------------------------------
 
-def test_identity_same_geometry_gives_the_source_grid_clipped_to_the_clamp():
+def test_identity_same_geometry_gives_the_source_grid_through_the_sensor_model():
     rng = np.random.default_rng(0)
     data = _random_grid(rng, (40, 60))
-    data[0, :4] = (0, 100, 50, 30)
+    data[0, :10] = (0, 30, 40, 45, 50, 51, 60, 70, 85, 100)
     spec = FusedGridSpec(0.05, 3.0, 2.0, (-1.0, -0.5))
     fused = _fusion(spec, {"a": (np.eye(4), _grid(data, 0.05, (-1.0, -0.5)))}).fused()
-    # one source: sigmoid(logit(clip(p))) = clip(p), so values outside the clamp are clamped, others kept
-    np.testing.assert_array_equal(fused.data, _clipped(data))
-    assert tuple(fused.data[0, :4]) == (12, 97, 50, 30)
-    inside = (data >= 12) & (data <= 97)
-    np.testing.assert_array_equal(fused.data[inside], data[inside])
+    # one source: sigmoid(logit(p)) = p; a miss (<= 50) is floored at 40, a hit (> 50) floored at 70, capped at 97
+    np.testing.assert_array_equal(fused.data, _alone(data))
+    assert tuple(fused.data[0, :10]) == (40, 40, 40, 45, 50, 70, 70, 70, 85, 97)
+    kept = ((data >= 40) & (data <= 50)) | ((data >= 70) & (data <= 97))
+    np.testing.assert_array_equal(fused.data[kept], data[kept])
+    known = fused.data[data >= 0]
+    assert np.all(((known >= 40) & (known <= 50)) | ((known >= 70) & (known <= 97)))  # nothing in 0..39, 51..69
     assert np.array_equal(fused.data == -1, data == -1)
-    # another clamp is applied the same way
-    fused = _fusion(spec, {"a": (np.eye(4), _grid(data, 0.05, (-1.0, -0.5)))}, clamp=(0.2, 0.8)).fused()
-    np.testing.assert_array_equal(fused.data, _clipped(data, (0.2, 0.8)))
+    # other parameters are applied the same way: misses in [0.2, 0.5], hits in [0.6, 0.9]
+    model = (0.2, 0.6, 0.9)
+    fused = _fusion(spec, {"a": (np.eye(4), _grid(data, 0.05, (-1.0, -0.5)))}, miss=0.2, hit=0.6, p_max=0.9).fused()
+    np.testing.assert_array_equal(fused.data, _alone(data, model))
+    assert tuple(fused.data[0, :10]) == (20, 30, 40, 45, 50, 60, 60, 70, 85, 90)
+
+
+def test_the_defaults_are_octomaps_and_reported():
+    assert (fusion_module.DEFAULT_MISS, fusion_module.DEFAULT_HIT, fusion_module.DEFAULT_P_MAX) == MODEL
+    assert OccupancyFusion(FusedGridSpec()).sensor_model == MODEL
+    assert OccupancyFusion(FusedGridSpec(), miss=0.3, hit=0.8, p_max=0.95).sensor_model == (0.3, 0.8, 0.95)
 
 
 def test_source_inside_a_larger_grid_is_placed_by_its_origin_and_unknown_elsewhere():
@@ -146,7 +178,7 @@ def test_source_inside_a_larger_grid_is_placed_by_its_origin_and_unknown_elsewhe
     spec = FusedGridSpec(0.05, 4.0, 4.0, (0.0, 0.0))
     fused = _fusion(spec, {"a": (np.eye(4), _grid(data, 0.05, (0.5, 1.0)))}).fused().data
     expected = np.full((80, 80), -1)
-    expected[20:40, 10:40] = _clipped(data)  # 1.0 / 0.05 rows up, 0.5 / 0.05 columns right
+    expected[20:40, 10:40] = _alone(data)  # 1.0 / 0.05 rows up, 0.5 / 0.05 columns right
     np.testing.assert_array_equal(fused, expected)
 
 
@@ -214,6 +246,7 @@ def test_two_sources_see_one_wall_in_the_same_cells_and_agreement_raises_it():
     alone_a = _fusion(spec, {"a": (pose_a, grid_a)}).fused().data
     alone_b = _fusion(spec, {"b": (pose_b, grid_b)}).fused().data
     wall_a, wall_b = np.argwhere(alone_a > 50), np.argwhere(alone_b > 50)
+    assert 30 <= len(wall_a) <= 500 and 30 <= len(wall_b) <= 500  # a wall, not the grid (and the pairs below stay few)
     # the same cells within one cell, both ways
     for mine, other in ((wall_a, wall_b), (wall_b, wall_a)):
         assert np.max(np.min(np.abs(mine[:, None, :] - other[None, :, :]).max(axis=2), axis=1)) <= 1
@@ -225,9 +258,10 @@ def test_two_sources_see_one_wall_in_the_same_cells_and_agreement_raises_it():
     agree = (alone_a > 50) & (alone_b > 50)
     assert agree.sum() >= 30
     assert np.all(both[agree] > np.maximum(alone_a[agree], alone_b[agree]))  # two occupied views: more sure
-    assert np.all(both[agree] == 94)  # logit(0.8) twice
-    free_both = (alone_a == 12) & (alone_b == 12)
-    assert np.all(both[free_both] < 12)  # two free views: more sure it is free
+    assert np.all(both[agree] == 94)  # 2 logit(0.8) = 2.77 -> 94
+    free_both = (alone_a == 40) & (alone_b == 40)  # 0 is a miss: p = 0.4
+    assert free_both.sum() > 1000
+    assert np.all(both[free_both] == 31)  # two free views, more sure it is free: 2 logit(0.4) = -0.81 -> 31
     np.testing.assert_array_equal(both, _reference_fused(spec, [(pose_a, grid_a), (pose_b, grid_b)]))
 
 
@@ -242,12 +276,51 @@ def test_one_free_and_one_occupied_view_are_weighed_not_overwritten():
             fusion.set_transform(name, np.eye(4))
             fusion.update(name, _grid(grids[name]))
         value = fusion.fused().data
-        # logit(0.12) + logit(0.90) = 0.205 -> 55: between the two views (12 and 90), equal to neither
-        assert np.all(value == 55)
-    # the symmetric clamp makes a certain free and a certain occupied view exactly even
+        # logit(0.4) + logit(0.9) = -0.41 + 2.20 = 1.79 -> 86: between the two views (40 and 90), equal to neither
+        assert _percent(_logit(0.4) + _logit(0.9)) == 86 and np.all(value == 86)
+    # a miss as strong as the cap on a hit makes a certain free and a certain occupied view exactly even
     fusion = _fusion(spec, {"f": (np.eye(4), _grid(free)), "o": (np.eye(4), _grid(np.full((80, 80), 100)))},
-                     clamp=(0.03, 0.97))
-    assert np.all(fusion.fused().data == 50)
+                     miss=0.03)
+    assert np.all(fusion.fused().data == 50)  # logit(0.03) + logit(0.97) = 0
+
+
+def _one_cell_views(values: list[int], model: dict | None = None) -> int:
+    """The fused value of one cell that each of ``values`` is one source's view of (identity mounts)."""
+    spec = FusedGridSpec(0.05, 0.05, 0.05, (0.0, 0.0))
+    fusion = _fusion(spec, {f"radar_{i}": (np.eye(4), _grid(np.full((1, 1), v))) for i, v in enumerate(values)},
+                     **(model or {}))
+    return int(fusion.fused().data[0, 0])
+
+
+def test_a_wall_one_radar_sees_survives_another_radar_calling_it_free():
+    """The reason for the sensor model: a weak return (60) against a miss (0) of the same cell stays occupied."""
+    # 60 is a hit: p = 0.7; 0 a miss: p = 0.4; logit(0.7) + logit(0.4) = 0.85 - 0.41 = 0.44 -> 61
+    assert _percent(_logit(0.7) + _logit(0.4)) == 61
+    assert _one_cell_views([60, 0]) == 61 and _one_cell_views([0, 60]) == 61
+    assert _one_cell_views([51, 0]) == 61  # the weakest hit the model's grid has (OCCUPIED_MIN: 51), the same
+    # the same cell on a 2-cell wall of radar a, radar b seeing the wall one cell off: the wall stays in both cells
+    spec = FusedGridSpec(0.05, 0.5, 0.5, (0.0, 0.0))
+    a, b = np.zeros((10, 10), dtype=np.int64), np.zeros((10, 10), dtype=np.int64)
+    a[:, 4] = 60
+    b[:, 5] = 60
+    fused = _fusion(spec, {"a": (np.eye(4), _grid(a)), "b": (np.eye(4), _grid(b))}).fused().data
+    assert np.all(fused[:, 4:6] == 61) and np.all(fused[:, :4] == 31) and np.all(fused[:, 6:] == 31)
+    np.testing.assert_array_equal(fused, _reference_fused(spec, [(np.eye(4), _grid(a)), (np.eye(4), _grid(b))]))
+
+
+def test_misses_against_one_hit_and_hits_together():
+    # two misses against one hit are about even: 0.85 - 2 x 0.41 = 0.04 -> 51
+    assert _percent(_logit(0.7) + 2 * _logit(0.4)) == 51 and _one_cell_views([60, 0, 0]) == 51
+    # three misses outvote one hit: 0.85 - 3 x 0.41 = -0.37 -> 41
+    assert _percent(_logit(0.7) + 3 * _logit(0.4)) == 41 and _one_cell_views([0, 60, 0, 0]) == 41
+    # two hits: 2 x 0.85 = 1.69 -> 84; two misses: -0.81 -> 31; three misses: -1.22 -> 23
+    assert _one_cell_views([60, 55]) == 84 and _one_cell_views([0, 30]) == 31 and _one_cell_views([0, 0, 0]) == 23
+    # 50 is no evidence: it leaves the other view as it is
+    assert _one_cell_views([50, 60]) == 70 and _one_cell_views([50, 0]) == 40 and _one_cell_views([50]) == 50
+    # a strong hit of 90 against a miss: 2.20 - 0.41 = 1.79 -> 86; no radar alone reaches 100 (p_max 0.97)
+    assert _one_cell_views([90, 0]) == 86 and _one_cell_views([100]) == 97
+    # the parameters move it: with miss = 0.2 one miss outvotes one hit (logit(0.7) + logit(0.2) = -0.54 -> 37)
+    assert _one_cell_views([60, 0], dict(miss=0.2)) == 37
 
 
 def test_unknown_source_cells_contribute_nothing():
@@ -258,8 +331,8 @@ def test_unknown_source_cells_contribute_nothing():
     seen[::2, ::2] = -1  # a quarter unknown: each 0.1 m fused cell still holds known 0.05 m cells
     fused = _fusion(spec, {"blind": (np.eye(4), _grid(blind)), "seen": (np.eye(4), _grid(seen))}).fused().data
     assert np.all(fused[:, 10:] == 80)  # the unknown half of "blind" leaves "seen" alone
-    both = round(100 / (1 + math.exp(-(math.log(0.12 / 0.88) + math.log(0.8 / 0.2)))))  # free 0 and 80 -> 35
-    assert both == 35 and np.all(fused[:, :10] == both)
+    both = _percent(_logit(0.4) + _logit(0.8))  # free 0 (p = 0.4) and 80: -0.41 + 1.39 = 0.98 -> 73
+    assert both == 73 and np.all(fused[:, :10] == both)
 
 
 def test_three_sources_match_the_reference_and_the_order_of_calls_does_not_matter():
@@ -286,7 +359,7 @@ def test_coarser_fused_grid_keeps_a_one_cell_thin_wall():
     centre_only = _reference_values(spec, np.eye(4), grid, members=False).reshape(50, 50)
     assert np.all(centre_only <= 0)  # sampling centres alone would lose the wall
     assert np.all(fused[:, 10] == 85)  # x in [2.0, 2.2], every row
-    assert np.all(fused[:, 9] == 12) and np.all(fused[:, 11] == 12)  # one fused cell thick
+    assert np.all(fused[:, 9] == 40) and np.all(fused[:, 11] == 40)  # one fused cell thick (0 is a miss: 40)
 
 
 @pytest.mark.parametrize("resolution", [0.05, 0.1])
@@ -453,10 +526,31 @@ def test_a_bad_spec_is_named(spec, words):
         OccupancyFusion(spec)
 
 
-@pytest.mark.parametrize("clamp", [(0.0, 0.97), (0.12, 1.0), (0.6, 0.9), (0.2, 0.4), (0.1,), (float("nan"), 0.9)])
-def test_a_bad_clamp_is_named(clamp):
-    with pytest.raises(ConfigError, match="clamp"):
-        OccupancyFusion(FusedGridSpec(), clamp=clamp)
+@pytest.mark.parametrize("model, words", [
+    (dict(miss=0.0), "^miss: expected 0 < miss <= 0.5"),
+    (dict(miss=-0.1), "^miss:"),
+    (dict(miss=0.55), "^miss: .*got 0.55"),
+    (dict(miss=float("nan")), "^miss: expected a finite number"),
+    (dict(miss="low"), "^miss: expected a number"),
+    (dict(hit=0.5), "^hit: expected 0.5 < hit < 1"),
+    (dict(hit=0.3), "^hit: .*got 0.3"),
+    (dict(hit=1.0), "^hit:"),
+    (dict(hit=None), "^hit: expected a number"),
+    (dict(p_max=1.0), "^p_max: expected p_max < 1"),
+    (dict(p_max=float("inf")), "^p_max: expected a finite number"),
+    (dict(hit=0.98), "^hit = 0.98 is above p_max = 0.97"),
+    (dict(hit=0.8, p_max=0.75), "^hit = 0.8 is above p_max = 0.75"),
+])
+def test_a_bad_sensor_model_parameter_is_named(model, words):
+    with pytest.raises(ConfigError, match=words):
+        OccupancyFusion(FusedGridSpec(), **model)
+
+
+def test_the_bounds_of_the_sensor_model_are_accepted():
+    for model in (dict(miss=0.5), dict(miss=1e-6), dict(hit=0.97), dict(hit=0.51, p_max=0.51), dict(p_max=0.999)):
+        OccupancyFusion(FusedGridSpec(), **model)
+    with pytest.raises(TypeError):
+        OccupancyFusion(FusedGridSpec(), clamp=(0.12, 0.97))  # the old parameter is gone
 
 
 def _scaled() -> np.ndarray:
