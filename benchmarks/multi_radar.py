@@ -186,7 +186,7 @@ def run_node(n_radars: int, rate: float, seconds: float, phase: str, threads: in
                 "processed": processed, "dropped": sum(int(v["frames_dropped"]) for v in radars.values()),
                 "node_cpu_share": (c1 - c0) / (w1 - w0), "window_s": w1 - w0,
                 "latency_ms_p50": float(np.median([float(v["latency_ms_p50"]) for v in radars.values()])),
-                "batch_size_last": [v.get("last_batch_size", "?") for v in radars.values()]}
+                "batch_size_mean": float(np.mean([float(v["batch_size_mean"]) for v in radars.values()]))}
     finally:
         probe.destroy_node()
         node.send_signal(signal.SIGINT)

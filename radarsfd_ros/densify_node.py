@@ -43,7 +43,6 @@ the others run.
 from __future__ import annotations
 
 import gc
-import math
 import sys
 import threading
 import time
@@ -77,8 +76,8 @@ from radarsfd_ros.radar_channel import (
     PendingFrame,
     PublisherFactory,
     RadarChannel,
-    RadarSpec,
 )
+from radarsfd_ros.radar_list import Radar, RadarListError, parse_radar
 
 __all__ = ["BEV_QOS", "FALLBACK_FRAME_ID", "NODE_NAME", "OCCUPANCY_QOS", "PARAMETERS", "POINTS_QOS",
            "RADAR_PARAMETERS", "Densifier", "DensifyNode", "main"]
@@ -195,7 +194,7 @@ def _declare_array(node: Node, name: str, kind: Parameter.Type, description: str
 class _Unstarted(NamedTuple):
     """A radar of the list that could not start, and why (its /diagnostics status says so)."""
 
-    spec: RadarSpec
+    spec: Radar
     reason: str
 
 
@@ -211,7 +210,7 @@ class Densifier:
         self.node = node
         for name, spec in PARAMETERS.items():
             node.declare_parameter(name, spec.default, _descriptor(name, spec))
-        self.specs = self._declare_radars()
+        self.specs, self._bad_sections = self._declare_radars()
         node.add_on_set_parameters_callback(self._on_set_parameters)
         self.processor: FrameProcessor | None = None
         self.channels: list[RadarChannel] = []
@@ -234,43 +233,40 @@ class Densifier:
     @property
     def multi(self) -> bool:
         """Whether the node runs a ``radars`` list (topics under namespaces, a fused grid)."""
-        return bool(self.specs) and bool(self.specs[0].name)
+        return bool(self._bad_sections) or (bool(self.specs) and bool(self.specs[0].name))
 
     # ------------------------------------------------------------------ radars
-    def _declare_radars(self) -> list[RadarSpec]:
-        """The radars the parameters name: one unnamed radar on the node's own topics, or the ``radars`` list."""
+    def _declare_radars(self) -> tuple[list[Radar], list[_Unstarted]]:
+        """The radars the parameters name (one unnamed radar on the node's own topics without a ``radars``
+        list), and those whose sections are wrong (:func:`radar_list.parse_radar`: the launch's checks)."""
         names = _declare_array(self.node, "radars", Parameter.Type.STRING_ARRAY,
                                "names of the radars this node densifies, each with a parameter section "
                                "<name>.{namespace, adc_topic, heatmap_topic, radar_config, frame_id, pose}; "
                                "empty = one radar on radar/adc")
         if not names:
-            return [RadarSpec("", "", INPUT_TOPICS[0], INPUT_TOPICS[1], "", "", None)]
-        bad = [n for n in names if not isinstance(n, str) or not n or not n.replace("_", "").isalnum()]
-        if bad or len(set(names)) != len(names):
-            raise ConfigError(f"radars: expected distinct names of letters, digits and '_', got {names}")
-        specs = []
+            return [Radar("", "", INPUT_TOPICS[0], INPUT_TOPICS[1], "", "", None)], []
+        if len(set(names)) != len(names):
+            raise ConfigError(f"radars: expected distinct names, got {names}")
+        specs, bad = [], []
+        fused_frame = str(self._param("fused_frame"))
         for name in names:
-            values = {}
+            section: dict[str, Any] = {}
             for key, spec in RADAR_PARAMETERS.items():
                 full = f"{name}.{key}"
                 self.node.declare_parameter(full, spec.default, _descriptor(full, spec))
-                values[key] = str(self.node.get_parameter(full).value)
+                if value := str(self.node.get_parameter(full).value):
+                    section[key] = value
             pose = _declare_array(self.node, f"{name}.pose", Parameter.Type.DOUBLE_ARRAY, POSE_DESCRIPTION)
-            namespace = (values["namespace"] or name).strip("/")
-            ns_topic = lambda relative: f"{namespace}/{relative}"  # noqa: E731
-            specs.append(RadarSpec(
-                name=name, namespace=namespace,
-                adc_topic=values["adc_topic"] or ns_topic(INPUT_TOPICS[0]),
-                heatmap_topic=values["heatmap_topic"] or ns_topic(INPUT_TOPICS[1]),
-                radar_config=values["radar_config"], frame_id=values["frame_id"],
-                pose=tuple(float(v) for v in pose) if pose else None,
-            ))
-        return specs
+            if pose:
+                section["pose"] = [float(v) for v in pose]
+            try:
+                specs.append(parse_radar(name, {name: section}, fused_frame, "parameters"))
+            except RadarListError as exc:
+                bad.append(_Unstarted(Radar(name, name, "", "", "", "", None), str(exc)))
+        return specs, bad
 
-    def _check_radar(self, spec: RadarSpec, started: list[RadarChannel], default: RadarConfig) -> RadarConfig:
+    def _check_radar(self, spec: Radar, started: list[RadarChannel], default: RadarConfig) -> RadarConfig:
         """The radar's config, after the checks that would make it clash with the radars already started."""
-        if spec.pose is not None and (len(spec.pose) != 6 or not all(math.isfinite(v) for v in spec.pose)):
-            raise ConfigError(f"{spec.name}.pose: expected 6 finite numbers x y z roll pitch yaw, got {list(spec.pose)}")
         mine = {self.node.resolve_topic_name(t): t for t in (spec.adc_topic, spec.heatmap_topic)}
         for other in started:
             for topic in other.input_topics:
@@ -305,6 +301,9 @@ class Densifier:
             self.node.get_logger().warning(f"backend auto: using torch, not onnxruntime: {self.processor.backend.fallback_reason}")
         self._model_label = str(self.processor.model_dir or self.processor.model_name)
         self.channels, self.unstarted = [], []
+        for u in self._bad_sections:
+            self.unstarted.append(u)
+            self.node.get_logger().error(f"radar '{u.spec.name}' not started: {u.reason}")
         for spec in self.specs:
             try:
                 config = self._check_radar(spec, self.channels, default) if self.multi else default
@@ -494,7 +493,7 @@ class Densifier:
                 except Exception as exc:
                     channel.failed(topic, exc)
                     continue
-                channel.last_timings["batch_size"] = len(batch)  # frames that shared this model call
+                channel.batch_sizes.append(len(batch))
                 if header is not None and self.fused is not None:
                     self.fused.offer(channel, result.occupancy, header)
 

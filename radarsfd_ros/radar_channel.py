@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import re
 import time
+from collections import deque
 from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 import numpy as np
@@ -38,11 +39,12 @@ from radarsfd_ros.conversions import (
 from radarsfd_ros.driver_inputs import stamped_header
 from radarsfd_ros.frame_health import FrameHealth
 from radarsfd_ros.input_qos import InputSubscription
+from radarsfd_ros.radar_list import Radar
 
 if TYPE_CHECKING:
     from radarsfd_ros.densify_node import Densifier
 
-__all__ = ["BEV_QOS", "FALLBACK_FRAME_ID", "OCCUPANCY_QOS", "POINTS_QOS", "PendingFrame", "RadarChannel", "RadarSpec"]
+__all__ = ["BEV_QOS", "FALLBACK_FRAME_ID", "OCCUPANCY_QOS", "POINTS_QOS", "PendingFrame", "RadarChannel"]
 
 #: frame used when neither the input nor a frame parameter names one
 FALLBACK_FRAME_ID = "radar"
@@ -52,23 +54,13 @@ ERROR_THROTTLE_S = 2.0
 _MAX_THROTTLE_KEYS = 256
 #: seconds of arrivals used for the input rate and the frame-loss fraction
 RATE_WINDOW_S = 5.0
+#: recent frames whose batch sizes /diagnostics reports (``batch_size_mean``)
+BATCH_WINDOW_FRAMES = 100
 
 POINTS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 BEV_QOS = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 OCCUPANCY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-class RadarSpec(NamedTuple):
-    """What the parameters say about one radar (``name`` "" for the single radar of a node without a list)."""
-
-    name: str
-    namespace: str  # prefix of the radar's relative topics; "" = the node's own names
-    adc_topic: str
-    heatmap_topic: str
-    radar_config: str  # file; "" = the node's radar_config
-    frame_id: str  # frame of the outputs; "" = the input's header.frame_id
-    pose: tuple[float, ...] | None  # x y z roll pitch yaw in the fused frame; None = from /tf_static
 
 
 class PendingFrame(NamedTuple):
@@ -87,7 +79,7 @@ PublisherFactory = Callable[..., Any]
 class RadarChannel:
     """One radar's subscriptions, publishers, :class:`FrameHealth` and waiting frame (module docstring)."""
 
-    def __init__(self, densifier: "Densifier", spec: RadarSpec, radar_config: RadarConfig):
+    def __init__(self, densifier: "Densifier", spec: Radar, radar_config: RadarConfig):
         self.densifier = densifier
         self.node = densifier.node
         self.spec = spec
@@ -100,6 +92,8 @@ class RadarChannel:
         self.inputs: list[Any] = []
         self.points_pub = self.occupancy_pub = self.bev_pub = self.scan_pub = None
         self.last_timings: dict[str, float] = {}
+        #: radars' frames that went through the model with this one's, of its recent frames
+        self.batch_sizes: deque[int] = deque(maxlen=BATCH_WINDOW_FRAMES)
         self.last_frame_id = ""  # frame of the latest output (the fused grid looks its transform up)
         self._last_logged: dict[str, float] = {}
 
@@ -242,6 +236,10 @@ class RadarChannel:
                                     input_qos=qos)
         values = dict(status.values)
         values.update({f"last_{key}": value for key, value in self.last_timings.items()})
+        sizes = list(self.batch_sizes)
+        values.update(batch_size_last=sizes[-1] if sizes else 0,
+                      batch_size_mean=float(np.mean(sizes)) if sizes else 0.0,
+                      frames_batched=sum(1 for n in sizes if n > 1))  # of the last BATCH_WINDOW_FRAMES
         if self.label:
             values.update(radar=self.label, frame_id=self.last_frame_id or self.frame_id or "(input's)")
         return status.level, status.message, values

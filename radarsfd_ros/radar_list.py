@@ -48,7 +48,7 @@ import yaml
 from radarsfd_core.errors import ConfigError
 
 __all__ = ["FUSED_DEFAULTS", "FUSED_TOPIC", "NODE_NAME", "OUTPUTS", "RADAR_KEYS", "Radar", "RadarList", "RadarListError", "load_radar_list",
-           "parse_radar_list", "resolve"]
+           "parse_radar", "parse_radar_list", "resolve"]
 
 #: the node the bringup launch starts; a file's ``densify_node:`` section applies to it as ``/**:`` does
 NODE_NAME = "densify_node"
@@ -165,7 +165,7 @@ def parse_radar_list(document: Any, source: str = "<radar list>", node_name: str
         if not fused[key] >= 0:
             raise RadarListError(f"{where}: {key}: expected >= 0, got {fused[key]}")
 
-    radars = tuple(_radar(n, params, fused["fused_frame"], where) for n in names)
+    radars = tuple(parse_radar(n, params, fused["fused_frame"], where) for n in names)
     for what, key in (("adc topic", lambda r: r.adc_topic), ("heatmap topic", lambda r: r.heatmap_topic),
                       ("frame", lambda r: r.frame_id), ("namespace (their outputs)", lambda r: r.namespace)):
         seen: dict[str, str] = {}
@@ -240,7 +240,12 @@ def _typed(value: Any, default: Any, key: str, where: str) -> Any:
     return value
 
 
-def _radar(name: str, params: dict, fused_frame: str, where: str) -> Radar:
+def parse_radar(name: str, params: dict, fused_frame: str, where: str) -> Radar:
+    """One radar's section of ``params`` (the node's parameters, nested) with its defaults filled in.
+
+    The one place a radar's defaults and checks live: the bringup launch reads the file with it,
+    the node its declared parameters. RadarListError names ``where``, the radar and the value.
+    """
     if name not in params:
         raise RadarListError(f"{where}: radar {name!r} is listed in radars but has no section '{name}:' "
                              f"(give at least its frame_id: '{name}: {{frame_id: {name}_radar}}')")

@@ -37,21 +37,22 @@ from radarsfd_ros.densify_node import DIAGNOSTICS_QOS, OCCUPANCY_QOS, POINTS_QOS
 from ros_testing import NODE_START_TIMEOUT_S, NodeProcess, Probe, node_argv, read_cloud, stamp_key
 
 RELIABLE = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
-#: the robot's base in the simulated room (x in [0, 6], y in [-4, 4]): the far wall is at base x = 5
+#: the robot's base in the simulated room (x in [0, 5], y in [-3, 3]): the far wall is at base x = 4
 BASE_XY = np.array([1.0, 0.0])
-FAR_WALL_X = 5.0
+ROOM = dict(width=6.0, depth=5.0)
+FAR_WALL_X = 4.0
 RESOLUTION = 0.1
 #: radar name -> (x, y, yaw) in base_link
 POSES = {
-    "front_left": (0.2, 0.3, 0.15),
-    "front_right": (0.2, -0.3, -0.15),
+    "front_left": (0.2, 0.3, 0.1),
+    "front_right": (0.2, -0.3, -0.1),
     "left": (0.0, 0.4, math.pi / 2),
 }
 
 
 def simulated_cubes(names: list[str], n_frames: int) -> dict[str, list[np.ndarray]]:
     """Each radar's own view of the room, ``n_frames`` frames (the robot stands still)."""
-    sim = RadarSimulator(room_scene(8.0, 6.0), default_radar_config(), seed=0)
+    sim = RadarSimulator(room_scene(**ROOM), default_radar_config(), seed=0)
     out = {}
     for name in names:
         x, y, yaw = POSES[name]
@@ -172,9 +173,13 @@ def test_two_radars_own_outputs_and_the_wall_in_the_same_fused_cells(probe, tmp_
                     assert msg.header.frame_id == f"{name}_radar", (name, kind, msg.header.frame_id)
         # one /diagnostics status per radar, and the fused grid's
         wanted = {f"densify_node: {n} densification" for n in names} | {"densify_node: fused occupancy"}
-        probe.spin_until(lambda: wanted <= set(statuses(probe, 0.0)), 10, "every radar's /diagnostics status", node)
-        s = statuses(probe, 0.0)
+        t_sent = time.monotonic()
+        probe.spin_until(lambda: wanted <= set(statuses(probe, t_sent)), 10, "every radar's /diagnostics status", node)
+        s = statuses(probe, t_sent)
         fused_status = s["densify_node: fused occupancy"]
+        for n in names:  # frames sent together went through the model in one call (batch_window_s 0.05)
+            v = {kv.key: kv.value for kv in s[f"densify_node: {n} densification"].values}
+            assert int(v["frames_batched"]) >= 1 and v["frame_id"] == f"{n}_radar", v
 
         # the far wall: each radar's own cloud, put into base_link by the test, in the fused grid's cells
         probe.spin_until(lambda: any(m.header.stamp.sec == 902 for m in probe.messages("/radarsfd/fused_occupancy")),
@@ -182,20 +187,21 @@ def test_two_radars_own_outputs_and_the_wall_in_the_same_fused_cells(probe, tmp_
         fused = next(m for m in reversed(probe.messages("/radarsfd/fused_occupancy")) if m.header.stamp.sec == 902)
         assert fused.header.frame_id == "base_link" and math.isclose(fused.info.resolution, RESOLUTION, rel_tol=1e-6)
         grid = grid_array(fused)
-        wall_cols, wall_rows = {}, {}
+        wall_cols: dict[str, int] = {}
         for name in names:
             cloud = read_cloud(radars.output(name, "points", radars.stamp(2, name)))
             pts = to_base(np.stack([cloud["x"], cloud["y"]], axis=1), name)
             near = pts[(np.abs(pts[:, 0] - FAR_WALL_X) < 0.5) & (np.abs(pts[:, 1]) < 0.8)]
             assert len(near) >= 20, (name, len(near))
             cells = cell_of(near, fused)
-            wall_cols[name] = float(np.median(cells[:, 1]))
-            wall_rows[name] = cells
+            cols, counts = np.unique(cells[:, 1], return_counts=True)
+            # the densest column is the wall's line (the model smears a wall over +-0.3 m around it)
+            wall_cols[name] = int(cols[np.argmax(counts)])
             # where this radar saw the wall, the fused grid is occupied
             assert np.mean(grid[cells[:, 0], cells[:, 1]] > 50) > 0.8, (name, np.unique(grid[cells[:, 0], cells[:, 1]]))
-        assert abs(wall_cols["front_left"] - wall_cols["front_right"]) <= 1.0, wall_cols
+        assert abs(wall_cols["front_left"] - wall_cols["front_right"]) <= 1, wall_cols
         true_col = math.floor((FAR_WALL_X - fused.info.origin.position.x) / RESOLUTION)
-        assert all(abs(c - true_col) <= 2 for c in wall_cols.values()), (wall_cols, true_col)
+        assert all(abs(c - true_col) <= 1 for c in wall_cols.values()), (wall_cols, true_col)
         # unknown where no radar sees: behind the robot
         behind = cell_of(np.array([[-3.0, 0.0]]), fused)[0]
         assert grid[behind[0], behind[1]] == -1
