@@ -6,7 +6,8 @@ subscribes to it directly, next to the 16SC2 ``radar/adc`` carrier:
 
 =============== ========================= ==============================================================
 ``radar/iq``    ``xwr_msgs/msg/IQ``        RadarML/xwr_ros raw frames (its ``xwr/iq``), decoded by
-                                           :mod:`radarsfd_core.io.raw_formats`; SensorDataQoS,
+                                           :mod:`radarsfd_core.io.raw_formats`; reliability
+                                           ``input_reliability`` (:mod:`.input_qos`),
                                            overridable; incomplete frames (``complete`` false) refused
 ``radar/info``  ``xwr_msgs/msg/ChirpInfo`` the driver's chirp timing (its ``xwr/info``): with no
                                            ``radar_config`` parameter the radar config follows it
@@ -28,13 +29,12 @@ import time
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from rclpy.qos import qos_profile_sensor_data
-from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Header
 
 from radarsfd_core.errors import ConfigError
 from radarsfd_core.io.raw_formats import cube_from_xwr_iq_msg, radar_config_from_chirp_info
 from radarsfd_core.io.stamps import STAMP_POLICIES, check_stamp_policy, choose_stamp_ns
+from radarsfd_ros.input_qos import InputSubscription
 
 __all__ = ["INFO_TOPIC", "INPUT_TYPES", "IQ_TOPIC", "STAMP_POLICIES", "XwrIqInput", "open_driver_inputs",
            "stamped_header", "xwr_message_types"]
@@ -79,9 +79,12 @@ class XwrIqInput:
         self.config_fixed = config_fixed  # radar_config parameter set: frames must match it
         self.base = densifier.processor.radar_config
         self.info: Any = None
+        reliability = (str(self.node.get_parameter("input_reliability").value)
+                       if self.node.has_parameter("input_reliability") else "auto")
+        #: radar/iq follows the driver's reliability (radarsfd_ros.input_qos); destroy() it, not destroy_subscription
+        self.iq_input = InputSubscription(self.node, iq_type, IQ_TOPIC, self._on_iq, reliability)
         self.subscriptions = [
-            self.node.create_subscription(iq_type, IQ_TOPIC, self._on_iq, qos_profile_sensor_data,
-                                          qos_overriding_options=QoSOverridingOptions.with_default_policies()),
+            self.iq_input,
             self.node.create_subscription(info_type, INFO_TOPIC, self._on_info, 10),
         ]
 

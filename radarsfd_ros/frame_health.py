@@ -6,7 +6,11 @@ shape (level, message, key/values).
 
 Levels, most severe first:
 
-* ``stale``: no input frame for ``input_timeout_s`` (since the last frame, or since start-up).
+* ``error``: a publisher is matched on an input, yet no frame arrived for ``input_timeout_s``
+  (since the last frame, or since start-up): its frames are lost on the way (large frames
+  without the shipped Fast DDS profile on the publisher) or the driver is stalled; the message
+  names the fix (:data:`FRAME_LOSS_FIX`).
+* ``stale``: no input frame for ``input_timeout_s`` and no publisher matched.
 * ``error``: the most recent frame failed in processing (inference raised); cleared by the next
   frame that comes out.
 * ``warn``: frames went missing on the way (frame loss, from header-stamp gaps against the radar
@@ -30,13 +34,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["FRAME_LOSS_FIX", "RESTART_GAP_S", "FrameHealth", "HealthStatus"]
+__all__ = ["FRAME_LOSS_FIX", "PROFILE_EXPORT", "RESTART_GAP_S", "FrameHealth", "HealthStatus"]
 
-#: how a user fixes transport loss of large frames (the message of the frame-loss warning)
+#: the shell line that gives a process the shipped large-frame Fast DDS profile
+PROFILE_EXPORT = ("export FASTRTPS_DEFAULT_PROFILES_FILE="
+                  "$(ros2 pkg prefix radarsfd_ros)/share/radarsfd_ros/config/fastdds_large_frames.xml")
+#: how a user fixes transport loss of large frames (frame-loss warning, matched-but-silent error)
 FRAME_LOSS_FIX = (
-    "start the radar driver (the PUBLISHER) with FASTRTPS_DEFAULT_PROFILES_FILE="
-    "<share/radarsfd_ros>/config/fastdds_large_frames.xml (bringup.launch.py and bag_player do), "
-    "or publish reliable; see docs/ros.md 'Frame delivery'"
+    f"in the radar driver's (the PUBLISHER's) shell, `{PROFILE_EXPORT}` and restart the driver "
+    "(bringup.launch.py and bag_player set it), or publish reliable; see docs/ros.md 'Frame delivery'"
 )
 #: a stamp gap longer than this (seconds) is a new stream, not lost frames
 RESTART_GAP_S = 5.0
@@ -168,9 +174,16 @@ class FrameHealth:
             })
             return out
 
-    def status(self, now: float, inputs: str = "radar/adc or radar/heatmap") -> HealthStatus:
-        """The level and message for now (see the module docstring); advances the per-period counters."""
+    def status(self, now: float, inputs: str = "radar/adc or radar/heatmap", *, matched_publishers: int = 0,
+               input_qos: str = "") -> HealthStatus:
+        """The level and message for now (see the module docstring); advances the per-period counters.
+
+        ``matched_publishers``: publishers matched with the input subscriptions now (rclpy's
+        ``get_publisher_count``); ``input_qos``: what they subscribe with (``InputSubscription.describe``).
+        """
         values = self.values(now)
+        values["matched_publishers"] = int(matched_publishers)
+        values["input_qos"] = input_qos or "none"
         with self._lock:
             marks = (self.dropped, sum(self.rejected.values()), self.received)
             dropped, rejected, received = (a - b for a, b in zip(marks, self._period_marks))
@@ -179,6 +192,14 @@ class FrameHealth:
             since = now - (self._last_arrival if self._last_arrival is not None else self._started)
         if since > self.input_timeout_s:
             what = "no frame" if values["frames_received"] == 0 else "no new frame"
+            if matched_publishers > 0:
+                n = int(matched_publishers)
+                return HealthStatus(
+                    "error", f"{what} on {inputs} for {since:.1f} s (input_timeout_s {self.input_timeout_s:g}) "
+                             f"although {n} publisher{'s are' if n != 1 else ' is'} matched: its frames are lost on "
+                             f"the way (large frames without the Fast DDS profile on the publisher) or the driver "
+                             f"is stalled; fix: {FRAME_LOSS_FIX}" + (f"; input {input_qos}" if input_qos else ""),
+                    values)
             return HealthStatus("stale", f"{what} on {inputs} for {since:.1f} s "
                                          f"(input_timeout_s {self.input_timeout_s:g})", values)
         if last_failed:

@@ -6,6 +6,8 @@ exact times, so a regression names the rule it breaks.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from radarsfd_ros.frame_health import FRAME_LOSS_FIX, FrameHealth
@@ -102,3 +104,40 @@ def test_latency_percentiles():
 def test_bad_frame_period_is_refused():
     with pytest.raises(ValueError, match="frame_period_s"):
         FrameHealth(0.0, now=0.0)
+
+
+def test_matched_publisher_without_frames_is_an_error_naming_the_profile_export():
+    qos = "/radar/adc: reliable (auto, 1 reliable publisher)"
+    h = FrameHealth(PERIOD, now=0.0, input_timeout_s=1.0)
+    early = h.status(0.5, matched_publishers=1, input_qos=qos)
+    assert early.level == "ok" and "waiting" in early.message  # within the timeout: not yet a problem
+    s = h.status(1.5, matched_publishers=1, input_qos=qos)
+    assert s.level == "error", s
+    assert "no frame" in s.message and "1 publisher is matched" in s.message
+    assert "export FASTRTPS_DEFAULT_PROFILES_FILE=" in s.message and "fastdds_large_frames.xml" in s.message
+    assert "PUBLISHER" in s.message and "stalled" in s.message and FRAME_LOSS_FIX in s.message
+    assert qos in s.message
+    assert s.values["matched_publishers"] == 1 and s.values["input_qos"] == qos
+    # no publisher matched: nothing to fix on the way, the input is just absent
+    gone = h.status(1.6, matched_publishers=0)
+    assert gone.level == "stale" and "publisher" not in gone.message
+    assert gone.values["matched_publishers"] == 0 and gone.values["input_qos"] == "none"
+    assert h.status(1.7).level == "stale"  # callers that pass no publisher count keep the old rule
+
+
+def test_matched_publisher_that_stops_sending_is_an_error_then_ok_when_frames_come():
+    h = FrameHealth(PERIOD, now=0.0, input_timeout_s=1.0)
+    last = feed(h, 0.0, 20, 5 * NS)
+    assert h.status(last + 0.1, matched_publishers=2).level == "ok"
+    s = h.status(last + 1.5, matched_publishers=2)
+    assert s.level == "error" and "no new frame" in s.message and "2 publishers are matched" in s.message, s
+    feed(h, last + 1.6, 3, 5 * NS + 20 * int(PERIOD * NS))
+    back = h.status(last + 1.8, matched_publishers=2)
+    assert back.level == "ok" and back.message == "densifying", back
+
+
+def test_the_fix_is_one_shell_line_for_the_publisher():
+    line = next(part for part in FRAME_LOSS_FIX.split("`") if part.startswith("export "))
+    assert line == ("export FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix radarsfd_ros)"
+                    "/share/radarsfd_ros/config/fastdds_large_frames.xml")
+    assert (Path(__file__).resolve().parents[2] / "config" / "fastdds_large_frames.xml").is_file()  # installed there
