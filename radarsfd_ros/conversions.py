@@ -16,7 +16,6 @@ classes. Every bad input raises a ``ValueError`` subclass (``AdcFormatError``, `
 from __future__ import annotations
 
 import array
-import math
 from typing import Any, Iterable, Mapping
 
 import numpy as np
@@ -26,13 +25,13 @@ from nav_msgs.msg import OccupancyGrid
 from sensor_msgs.msg import Image, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 
-from radarsfd_core.errors import MessageFormatError
 from radarsfd_core.io.messages import (
     ImagePayload,
     adc_image_payload,
     bev_from_image_msg,
     bev_image_payload,
     cube_from_adc_image_msg,
+    laser_scan_payload,
     occupancy_grid_payload,
     xyzi_cloud_payload,
 )
@@ -129,23 +128,14 @@ def laser_scan_from_array(scan: ScanArray, header: Header | None = None, scan_ti
     """``ScanArray`` -> ``sensor_msgs/LaserScan``; MessageFormatError when its arrays do not fit its angles.
 
     ``scan_time_s``: seconds between scans (the radar's frame period). ``time_increment`` is 0: a
-    radar frame measures every bearing at once, nothing to de-skew.
+    radar frame measures every bearing at once, nothing to de-skew (:func:`laser_scan_payload`).
     """
-    ranges = np.asarray(scan.ranges, dtype=np.float32)
-    intensities = np.asarray(scan.intensities, dtype=np.float32)
-    n = 1 if scan.angle_max == scan.angle_min else round((scan.angle_max - scan.angle_min) / scan.angle_increment) + 1
-    if ranges.ndim != 1 or intensities.shape != ranges.shape or ranges.shape[0] != n:
-        raise MessageFormatError(
-            f"scan: expected {n} ranges and intensities (angle_min..angle_max by angle_increment), got shapes "
-            f"{ranges.shape} / {intensities.shape}"
-        )
-    if not (math.isfinite(scan_time_s) and scan_time_s >= 0):
-        raise MessageFormatError(f"scan_time_s: expected a finite number of seconds >= 0, got {scan_time_s!r}")
-    msg = LaserScan(header=_header(header, frame_id), angle_min=float(scan.angle_min), angle_max=float(scan.angle_max),
-                    angle_increment=float(scan.angle_increment), time_increment=0.0, scan_time=float(scan_time_s),
-                    range_min=float(scan.range_min), range_max=float(scan.range_max))
-    msg.ranges = array.array("f", ranges.tobytes())  # bytes copy fast (an ndarray goes element by element)
-    msg.intensities = array.array("f", intensities.tobytes())
+    payload = laser_scan_payload(scan, scan_time_s)
+    msg = LaserScan(header=_header(header, frame_id), angle_min=payload.angle_min, angle_max=payload.angle_max,
+                    angle_increment=payload.angle_increment, time_increment=payload.time_increment,
+                    scan_time=payload.scan_time, range_min=payload.range_min, range_max=payload.range_max)
+    msg.ranges = array.array("f", payload.ranges.tobytes())  # bytes copy fast (an ndarray goes element by element)
+    msg.intensities = array.array("f", payload.intensities.tobytes())
     return msg
 
 

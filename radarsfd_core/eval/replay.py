@@ -26,7 +26,10 @@ Outputs in ``out_dir`` (the ``radarsfd evaluate`` schema, :func:`evaluate.write_
     frames.png      a grid of sample frames: radar input, CFAR, RadarSFD, lidar truth (metres)
 
 and with ``write_bag`` a ROS 2 bag of the node's output topics, stamped with the input stamps
-(:class:`radarsfd_core.io.bag_writer.NodeOutputBagWriter`).
+(:class:`radarsfd_core.io.bag_writer.NodeOutputBagWriter`): ``/radarsfd/points``,
+``/radarsfd/occupancy``, ``/radarsfd/scan`` (the node's LaserScan: the frame's field of view,
+``range_min`` the first range the bag's radar config keeps, ``scan_time`` its frame period) and
+``/radarsfd/bev``.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from radarsfd_core.io.bag_writer import NodeOutputBagWriter, Storage
 from radarsfd_core.io.bags import bag_typestore, iter_radar_lidar_pairs
 from radarsfd_core.io.datasets.lidar_labels import LIDAR_Z_LIMIT_M, crop_lidar_radarhd, lidar_polar_image
 from radarsfd_core.radar.cfar import cfar_bev
+from radarsfd_core.radar.scan import first_kept_range_m, scan_from_polar
 from radarsfd_core.run_conditions import run_conditions
 
 __all__ = [
@@ -163,9 +167,12 @@ def replay_bag(
             kept_images.append((index, dict(images, lidar=lidar)))
             if len(kept_images) > 64:  # keep memory flat: thin the candidates for the picture grid
                 kept_images = kept_images[::2]
-            if writer is not None:
+            if writer is not None:  # the scan as the node's RadarChannel.publish makes it
+                scan = scan_from_polar(result.polar_uint8, result.intensity, result.settings.field_of_view_deg,
+                                       first_kept_range_m(pair.radar_config))
                 writer.write_frame(pair.stamp_ns, pair.radar_frame_id or "radar", result.points, result.intensity,
-                                   result.occupancy, result.bev)
+                                   result.occupancy, result.bev, scan=scan,
+                                   scan_time_s=pair.radar_config.frame_period_s)
             bar.set_postfix(cd=f"{scores['radarsfd'][-1].cd:.2f}", ms=f"{result.timings.total_ms:.0f}")
     if not frames:
         raise BagError(f"bag {bag}: no radar frame paired with a lidar scan within {tolerance_s} s in the requested range")

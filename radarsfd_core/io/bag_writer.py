@@ -22,13 +22,15 @@ layouts the rclpy node publishes. On top of it:
   config is also written as ``radar_config.yaml`` inside the bag directory.
 - :class:`NodeOutputBagWriter`, the node's output topics (:data:`NODE_OUTPUT_TOPICS`) stamped
   with the input stamps: points (PointCloud2), occupancy (OccupancyGrid, transient local),
-  the densified BEV (Image ``32FC1``).
+  the planar scan (LaserScan, what the node publishes on ``radarsfd/scan``, the input of 2-D SLAM
+  such as slam_toolbox), the densified BEV (Image ``32FC1``). No transforms: those are the input
+  recording's.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -38,13 +40,18 @@ from radarsfd_core.io.messages import (
     CloudPayload,
     GridPayload,
     ImagePayload,
+    ScanPayload,
     adc_image_payload,
     bev_image_payload,
+    laser_scan_payload,
     occupancy_grid_payload,
     xyzi_cloud_payload,
 )
 from radarsfd_core.radar.config import RadarConfig, radar_config_to_yaml
 from radarsfd_core.radar.geometry import OccupancyGridArray
+
+if TYPE_CHECKING:
+    from radarsfd_core.radar.scan import ScanArray
 
 __all__ = [
     "NODE_OUTPUT_TOPICS",
@@ -59,10 +66,12 @@ __all__ = [
 
 Storage = Literal["mcap", "sqlite3"]
 #: the node's output topics as an output bag records them (absolute names)
-NODE_OUTPUT_TOPICS = {"points": "/radarsfd/points", "occupancy": "/radarsfd/occupancy", "bev": "/radarsfd/bev"}
+NODE_OUTPUT_TOPICS = {"points": "/radarsfd/points", "occupancy": "/radarsfd/occupancy", "scan": "/radarsfd/scan",
+                      "bev": "/radarsfd/bev"}
 _IMAGE = "sensor_msgs/msg/Image"
 _CLOUD = "sensor_msgs/msg/PointCloud2"
 _GRID = "nav_msgs/msg/OccupancyGrid"
+_SCAN = "sensor_msgs/msg/LaserScan"
 _TF = "tf2_msgs/msg/TFMessage"
 _ODOM = "nav_msgs/msg/Odometry"
 _STRING = "std_msgs/msg/String"
@@ -145,6 +154,10 @@ class BagWriter:
         info = t["nav_msgs/msg/MapMetaData"](map_load_time=header.stamp, resolution=payload.resolution,
                                              width=payload.width, height=payload.height, origin=pose)
         return t[_GRID](header=header, info=info, data=np.frombuffer(payload.data, dtype=np.int8))
+
+    def laser_scan(self, payload: ScanPayload, header):
+        """``LaserScan`` from a :class:`ScanPayload`."""
+        return self.types[_SCAN](header=header, **payload._asdict())
 
 
 def _latched_qos():
@@ -303,6 +316,7 @@ class NodeOutputBagWriter:
         bag = self.bag.__enter__()
         bag.add_topic("points", NODE_OUTPUT_TOPICS["points"], _CLOUD)
         bag.add_topic("occupancy", NODE_OUTPUT_TOPICS["occupancy"], _GRID, latched=True)
+        bag.add_topic("scan", NODE_OUTPUT_TOPICS["scan"], _SCAN)
         bag.add_topic("bev", NODE_OUTPUT_TOPICS["bev"], _IMAGE)
         return self
 
@@ -310,10 +324,17 @@ class NodeOutputBagWriter:
         self.bag.__exit__(exc_type, exc, tb)
 
     def write_frame(self, stamp_ns: int, frame_id: str, points: np.ndarray, intensity: np.ndarray,
-                    occupancy: OccupancyGridArray, bev: np.ndarray) -> None:
-        """One frame's points + confidence, occupancy grid and float BEV, stamped ``stamp_ns``."""
+                    occupancy: OccupancyGridArray, bev: np.ndarray, *, scan: ScanArray | None = None,
+                    scan_time_s: float = 0.0) -> None:
+        """One frame's points + confidence, occupancy grid, scan and float BEV, all stamped ``stamp_ns``.
+
+        ``scan``: the frame's :func:`~radarsfd_core.radar.scan.scan_from_polar`, ``scan_time_s`` the
+        radar's frame period (as the node publishes them); ``None`` writes no scan for this frame.
+        """
         bag = self.bag
         header = bag.header(stamp_ns, frame_id)
         bag.write("points", bag.cloud(xyzi_cloud_payload(points, intensity), header), stamp_ns)
         bag.write("occupancy", bag.grid(occupancy_grid_payload(occupancy), header), stamp_ns)
+        if scan is not None:
+            bag.write("scan", bag.laser_scan(laser_scan_payload(scan, scan_time_s), header), stamp_ns)
         bag.write("bev", bag.image(bev_image_payload(np.asarray(bev, dtype=np.float32)), header), stamp_ns)

@@ -18,15 +18,20 @@ Layouts (ROS 2 Jazzy ``sensor_msgs`` / ``nav_msgs``):
 - ``OccupancyGrid``: ``data`` int8 row-major ``[row = y, col = x]``, -1 unknown, 0..100;
   ``info.width`` = columns, ``info.height`` = rows, ``info.origin`` the outer corner of cell (0, 0)
   with identity orientation.
+- ``LaserScan``: a :class:`~radarsfd_core.radar.scan.ScanArray` (radians, metres): ``ranges`` float32,
+  ``+inf`` where a bearing has no return, ``intensities`` float32 (0 there), one per bearing
+  ``angle_min + i * angle_increment`` up to ``angle_max``; ``scan_time`` the radar's frame period,
+  ``time_increment`` 0 (a radar frame measures every bearing at once, nothing to de-skew).
 
-Every malformed payload raises :class:`~radarsfd_core.errors.MessageFormatError` (clouds, grids),
+Every malformed payload raises :class:`~radarsfd_core.errors.MessageFormatError` (clouds, grids, scans),
 :class:`~radarsfd_core.errors.BevFormatError` (BEV images) or
 :class:`~radarsfd_core.errors.AdcFormatError` (ADC images), all ``ValueError``, naming the field.
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+import math
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -35,6 +40,9 @@ from radarsfd_core.radar.adc import cube_from_carrier, cube_to_carrier
 from radarsfd_core.radar.bev_input import RADAR_BEV_SHAPE, check_radar_bev
 from radarsfd_core.radar.config import RadarConfig
 from radarsfd_core.radar.geometry import OccupancyGridArray
+
+if TYPE_CHECKING:
+    from radarsfd_core.radar.scan import ScanArray
 
 __all__ = [
     "BEV_ENCODINGS",
@@ -45,11 +53,13 @@ __all__ = [
     "GridPayload",
     "ImagePayload",
     "PointFieldSpec",
+    "ScanPayload",
     "adc_image_payload",
     "bev_from_image_msg",
     "bev_image_payload",
     "cloud_fields_from_msg",
     "cube_from_adc_image_msg",
+    "laser_scan_payload",
     "lidar_xyz_from_cloud_msg",
     "occupancy_grid_payload",
     "xyzi_cloud_payload",
@@ -114,6 +124,20 @@ class GridPayload(NamedTuple):
     origin_x: float
     origin_y: float
     data: bytes  # int8, row-major [row = y, col = x]
+
+
+class ScanPayload(NamedTuple):
+    """The fields of a ``sensor_msgs/LaserScan`` (header aside)."""
+
+    angle_min: float
+    angle_max: float
+    angle_increment: float
+    time_increment: float
+    scan_time: float
+    range_min: float
+    range_max: float
+    ranges: np.ndarray  # float32 (n,), +inf = no return
+    intensities: np.ndarray  # float32 (n,)
 
 
 # -- point clouds -----------------------------------------------------------------------------
@@ -245,3 +269,26 @@ def occupancy_grid_payload(grid: OccupancyGridArray) -> GridPayload:
     return GridPayload(resolution=float(grid.resolution_m), width=int(data.shape[1]), height=int(data.shape[0]),
                        origin_x=float(grid.origin_xy[0]), origin_y=float(grid.origin_xy[1]),
                        data=np.ascontiguousarray(data).tobytes())
+
+
+# -- laser scans ------------------------------------------------------------------------------
+def laser_scan_payload(scan: ScanArray, scan_time_s: float = 0.0) -> ScanPayload:
+    """``ScanArray`` -> ``LaserScan`` fields; MessageFormatError when its arrays do not fit its angles.
+
+    ``scan_time_s``: seconds between scans (the radar's frame period). ``time_increment`` is 0: a
+    radar frame measures every bearing at once, nothing to de-skew.
+    """
+    ranges = np.ascontiguousarray(scan.ranges, dtype=np.float32)
+    intensities = np.ascontiguousarray(scan.intensities, dtype=np.float32)
+    n = 1 if scan.angle_max == scan.angle_min else round((scan.angle_max - scan.angle_min) / scan.angle_increment) + 1
+    if ranges.ndim != 1 or intensities.shape != ranges.shape or ranges.shape[0] != n:
+        raise MessageFormatError(
+            f"scan: expected {n} ranges and intensities (angle_min..angle_max by angle_increment), got shapes "
+            f"{ranges.shape} / {intensities.shape}"
+        )
+    if not (math.isfinite(scan_time_s) and scan_time_s >= 0):
+        raise MessageFormatError(f"scan_time_s: expected a finite number of seconds >= 0, got {scan_time_s!r}")
+    return ScanPayload(angle_min=float(scan.angle_min), angle_max=float(scan.angle_max),
+                       angle_increment=float(scan.angle_increment), time_increment=0.0, scan_time=float(scan_time_s),
+                       range_min=float(scan.range_min), range_max=float(scan.range_max),
+                       ranges=ranges, intensities=intensities)

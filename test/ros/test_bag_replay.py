@@ -14,6 +14,7 @@ from radarsfd_core.eval.replay import crop_lidar_radarhd, latency_summary, lidar
 from radarsfd_core.frame_processing import FrameProcessor
 from radarsfd_core.io.bag_writer import NODE_OUTPUT_TOPICS
 from radarsfd_core.io.bags import iter_radar_lidar_pairs
+from radarsfd_core.radar.scan import first_kept_range_m, scan_from_polar
 from radarsfd_ros import bag_replay
 from ros_testing import far_end_that_drops_some
 
@@ -68,8 +69,8 @@ def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_di
     for name in ("cdf.png", "frames.png"):
         assert (out / name).stat().st_size > 1000
 
-    # the output bag reads back with rosbags: three topics, one message per frame, input stamps,
-    # and the cloud of each frame is what FrameProcessor computes for it
+    # the output bag reads back with rosbags: four topics, one message per frame, input stamps,
+    # and the cloud, grid, scan and BEV of each frame are what FrameProcessor computes for it
     from rosbags.highlevel import AnyReader
 
     pairs = list(iter_radar_lidar_pairs(sim_bag))
@@ -77,18 +78,30 @@ def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_di
     with AnyReader([out_bag]) as reader:
         topics = {c.topic: c for c in reader.connections}
         assert set(topics) == set(NODE_OUTPUT_TOPICS.values())
-        assert {c.msgtype for c in reader.connections} == {
-            "sensor_msgs/msg/PointCloud2", "nav_msgs/msg/OccupancyGrid", "sensor_msgs/msg/Image"}
+        assert {c.topic: c.msgtype for c in reader.connections} == {
+            "/radarsfd/points": "sensor_msgs/msg/PointCloud2", "/radarsfd/occupancy": "nav_msgs/msg/OccupancyGrid",
+            "/radarsfd/scan": "sensor_msgs/msg/LaserScan", "/radarsfd/bev": "sensor_msgs/msg/Image"}
         latched = [q.durability.name for q in topics["/radarsfd/occupancy"].ext.offered_qos_profiles]
+        # the scan is a stream like the cloud (the node publishes both reliable, keep last 5): no latching
+        assert [q.durability.name for q in topics["/radarsfd/scan"].ext.offered_qos_profiles] == [
+            q.durability.name for q in topics["/radarsfd/points"].ext.offered_qos_profiles]
+        assert "TRANSIENT_LOCAL" not in [q.durability.name for q in topics["/radarsfd/scan"].ext.offered_qos_profiles]
         clouds = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([topics["/radarsfd/points"]])]
         grids = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([topics["/radarsfd/occupancy"]])]
         bevs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([topics["/radarsfd/bev"]])]
+        scans = [(reader.deserialize(raw, c.msgtype), log_ns)
+                 for c, log_ns, raw in reader.messages([topics["/radarsfd/scan"]])]
     assert latched == ["TRANSIENT_LOCAL"]
-    assert len(clouds) == len(grids) == len(bevs) == len(pairs)
+    assert len(clouds) == len(grids) == len(bevs) == len(scans) == len(pairs)
+    returns = 0
     # decoded per the ROS message spec, independently of radarsfd_core.io.messages
-    for cloud, grid, bev, pair in zip(clouds, grids, bevs, pairs):
+    for cloud, grid, bev, (scan, scan_log_ns), pair in zip(clouds, grids, bevs, scans, pairs):
         stamp = cloud.header.stamp.sec * 10**9 + cloud.header.stamp.nanosec
         assert stamp == pair.stamp_ns and cloud.header.frame_id == pair.radar_frame_id == grid.header.frame_id
+        # the scan: the cloud's header, logged at the input stamp
+        assert (scan.header.stamp.sec, scan.header.stamp.nanosec, scan.header.frame_id) == (
+            cloud.header.stamp.sec, cloud.header.stamp.nanosec, cloud.header.frame_id)
+        assert scan_log_ns == pair.stamp_ns
         assert [(f.name, f.offset, f.datatype, f.count) for f in cloud.fields] == [
             ("x", 0, 7, 1), ("y", 4, 7, 1), ("z", 8, 7, 1), ("intensity", 12, 7, 1)]
         assert (cloud.height, cloud.point_step, cloud.row_step, cloud.is_bigendian) == (1, 16, 16 * cloud.width, False)
@@ -103,6 +116,25 @@ def test_bag_replay_writes_evaluate_schema_and_output_bag(sim_bag, tiny_model_di
         np.testing.assert_array_equal(grid.data.reshape(grid.info.height, grid.info.width), expected.occupancy.data)
         assert (bev.encoding, bev.height, bev.width, bev.step, bev.is_bigendian) == ("32FC1", 256, 512, 2048, 0)
         np.testing.assert_array_equal(np.frombuffer(bev.data.tobytes(), "<f4").reshape(256, 512), expected.bev)
+        # the scan is what the node publishes for this frame (RadarChannel.publish): scan_from_polar of the
+        # frame's points within its field of view from the radar config's first kept range, scan_time its
+        # frame period; float32 message fields, compared exactly against float32 of the expected values
+        want = scan_from_polar(expected.polar_uint8, expected.intensity, expected.settings.field_of_view_deg,
+                               first_kept_range_m(pair.radar_config))
+        for field in ("angle_min", "angle_max", "angle_increment", "range_min", "range_max"):
+            assert getattr(scan, field) == np.float32(getattr(want, field)), field
+        assert scan.scan_time == np.float32(pair.radar_config.frame_period_s) and scan.scan_time > 0
+        assert scan.time_increment == 0.0
+        ranges = np.asarray(scan.ranges)
+        intensities = np.asarray(scan.intensities)
+        assert ranges.dtype == intensities.dtype == np.float32 and ranges.shape == intensities.shape == want.ranges.shape
+        np.testing.assert_array_equal(ranges, want.ranges)  # +inf where no return, on the same bearings
+        np.testing.assert_array_equal(intensities, want.intensities)
+        assert np.all(np.isfinite(ranges) | np.isposinf(ranges)) and np.all(intensities[np.isinf(ranges)] == 0)
+        returns += int(np.isfinite(ranges).sum())
+        assert np.isinf(ranges).any(), "a frame with a return on every bearing: +inf not exercised"
+    assert returns > 0 and np.any([np.asarray(s.intensities).max() > 0 for s, _ in scans]), \
+        "the replayed scans hold no return: nothing compared"
 
 
 def test_bag_replay_frame_range_and_errors(sim_bag, tiny_model_dir, tmp_path, capsys):
