@@ -350,11 +350,6 @@ class Densifier:
     def loaded(self) -> bool:
         return self.processor is not None
 
-    @property
-    def health(self):
-        """The first radar's :class:`FrameHealth` (a node's only radar)."""
-        return self.channels[0].health
-
     # ------------------------------------------------------------------ topics
     def open_outputs(self, create_publisher: PublisherFactory) -> None:
         """Create the output publishers with ``create_publisher`` (plain or lifecycle)."""
@@ -498,11 +493,8 @@ class Densifier:
                     self.fused.offer(channel, result.occupancy, header)
 
     # ------------------------------------------------------------------ diagnostics
-    def diagnostics_status(self) -> tuple[str, str, dict[str, Any]]:
-        """(level, message, values) of the first radar's status: :class:`FrameHealth` plus model and settings."""
-        return self._radar_status(self.channels[0], time.monotonic())
-
     def _radar_status(self, channel: RadarChannel, now: float) -> tuple[str, str, dict[str, Any]]:
+        """(level, message, values) of one radar: its :class:`FrameHealth` plus the model and settings."""
         level, message, values = channel.status(now)
         s = self.processor.settings
         values.update(model=self.processor.model_name, model_dir=self._model_label, steps=s.steps,

@@ -70,45 +70,49 @@ def stamped_header(node: Any, header: Header, policy: str) -> Header:
 
 
 class XwrIqInput:
-    """``radar/iq`` + ``radar/info`` subscriptions feeding a :class:`~radarsfd_ros.densify_node.Densifier`."""
+    """``radar/iq`` + ``radar/info`` subscriptions feeding one radar (:class:`~radarsfd_ros.radar_channel.RadarChannel`).
 
-    def __init__(self, densifier: Any, types: tuple[type, type], config_fixed: bool):
+    The topics lie under the radar's namespace (``front/radar/iq`` for radar ``front`` of a list).
+    """
+
+    def __init__(self, channel: Any, types: tuple[type, type], config_fixed: bool):
         iq_type, info_type = types
-        self.densifier = densifier
-        self.node = densifier.node
+        self.channel = channel
+        self.node = channel.node
         self.config_fixed = config_fixed  # radar_config parameter set: frames must match it
-        self.base = densifier.processor.radar_config
+        self.base = channel.radar_config
+        self.iq_topic, self.info_topic = channel.topic(IQ_TOPIC), channel.topic(INFO_TOPIC)
         self.info: Any = None
         reliability = (str(self.node.get_parameter("input_reliability").value)
                        if self.node.has_parameter("input_reliability") else "auto")
         #: radar/iq follows the driver's reliability (radarsfd_ros.input_qos); destroy() it, not destroy_subscription
-        self.iq_input = InputSubscription(self.node, iq_type, IQ_TOPIC, self._on_iq, reliability)
+        self.iq_input = InputSubscription(self.node, iq_type, self.iq_topic, self._on_iq, reliability)
         self.subscriptions = [
             self.iq_input,
-            self.node.create_subscription(info_type, INFO_TOPIC, self._on_info, 10),
+            self.node.create_subscription(info_type, self.info_topic, self._on_info, 10),
         ]
 
     def _on_info(self, msg: Any) -> None:
         self.info = msg
 
     def _config_for(self, msg: Any):
-        """The processor's config, first replaced by the ChirpInfo-derived one when the driver sent it."""
-        processor = self.densifier.processor
+        """The radar's config, first replaced by the ChirpInfo-derived one when the driver sent it."""
+        channel = self.channel
         if self.config_fixed or self.info is None:
-            return processor.radar_config
+            return channel.radar_config
         dims = msg.iq.layout.dim
         if len(dims) != 4:
-            return processor.radar_config  # the decoder names the layout problem
+            return channel.radar_config  # the decoder names the layout problem
         config = radar_config_from_chirp_info(self.info, int(dims[1].size), int(dims[2].size), self.base)
-        if config != processor.radar_config:
-            processor.radar_config = config
+        if config != channel.radar_config:
+            channel.radar_config = config
             self.node.get_logger().info(
-                f"radar config from {INFO_TOPIC}: {config.num_tx} tx x {config.num_loops} loops x {config.num_rx} rx x "
+                f"radar config from {self.info_topic}: {config.num_tx} tx x {config.num_loops} loops x {config.num_rx} rx x "
                 f"{config.samples_per_chirp} samples, slope {config.slope_hz_per_s / 1e12:.3f} MHz/us")
         return config
 
     def _on_iq(self, msg: Any) -> None:
-        d = self.densifier
+        d = self.channel
         received = time.monotonic()
         d.health.arrived(received, _stamp_ns(msg.header.stamp))
         try:
@@ -116,14 +120,14 @@ class XwrIqInput:
                 raise ValueError("IQ.complete is false: the capture card lost packets of this frame")
             cube = cube_from_xwr_iq_msg(msg, self._config_for(msg))
         except ValueError as exc:  # AdcFormatError / ConfigError name the field
-            d._reject(IQ_TOPIC, exc)
+            d.reject(self.iq_topic, exc)
             return
         d.submit("adc", cube, msg.header, received)
 
 
-def open_driver_inputs(densifier: Any) -> list[Any]:
-    """The driver subscriptions ``input_type`` asks for (empty for ``image``); ConfigError if impossible."""
-    node = densifier.node
+def open_driver_inputs(channel: Any) -> list[Any]:
+    """One radar's driver subscriptions ``input_type`` asks for (empty for ``image``); ConfigError if impossible."""
+    node = channel.node
     input_type = str(node.get_parameter("input_type").value)
     if input_type not in INPUT_TYPES:
         raise ConfigError(f"input_type: expected one of {list(INPUT_TYPES)}, got {input_type!r}")
@@ -135,6 +139,8 @@ def open_driver_inputs(densifier: Any) -> list[Any]:
         if input_type == "xwr_iq":
             raise ConfigError(f"input_type 'xwr_iq': the xwr_msgs package cannot be imported; {_BUILD_HINT}")
         return []
-    fixed = bool(node.get_parameter("radar_config").value)
-    node.get_logger().info(f"xwr_msgs found: subscribing to {IQ_TOPIC} (xwr_msgs/IQ) and {INFO_TOPIC} (ChirpInfo)")
-    return XwrIqInput(densifier, types, fixed).subscriptions
+    fixed = bool(node.get_parameter("radar_config").value) or bool(channel.spec.radar_config)
+    iq_input = XwrIqInput(channel, types, fixed)
+    node.get_logger().info(f"xwr_msgs found: subscribing to {iq_input.iq_topic} (xwr_msgs/IQ) and "
+                           f"{iq_input.info_topic} (ChirpInfo)")
+    return iq_input.subscriptions

@@ -163,7 +163,6 @@ class RadarChannel:
         # throttled per topic and problem (the message without its numbers), so each kind shows up
         self.log_throttled(f"{topic}/{re.sub(r'[-+.0-9e]+', '#', str(exc))[:80]}", text)
 
-    _reject = reject  # the name driver_inputs uses
 
     def log_throttled(self, key: str, text: str) -> None:
         now = time.monotonic()
