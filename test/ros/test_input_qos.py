@@ -306,7 +306,11 @@ def test_a_reliable_driver_in_another_process_gets_every_large_frame(sub_node):
     node, executor = sub_node
     topic = "/qos/driver/adc"
     got: list[str] = []
-    sub = InputSubscription(node, Image, topic, lambda m: got.append(m.header.frame_id), recheck_period_s=RECHECK_S)
+    n = 20
+    # history deeper than the stream: a reader stalled by a busy CPU loses nothing (reliable or not, keep last 5
+    # loses what a stall longer than 5 frames leaves); the reliability is what is under test
+    sub = InputSubscription(node, Image, topic, lambda m: got.append(m.header.frame_id), depth=n + 5,
+                            recheck_period_s=RECHECK_S)
     driver = DriverProcess(topic)
     try:
         end = time.monotonic() + 20
@@ -314,7 +318,6 @@ def test_a_reliable_driver_in_another_process_gets_every_large_frame(sub_node):
                    and driver.ask("count", 10)["subscriptions"] == 1):
             assert time.monotonic() < end, f"no reliable match: {sub.describe()}"
             executor.spin_once(timeout_sec=0.05)
-        n = 20
         driver.proc.stdin.write(f"send {n} 10\n")
         driver.proc.stdin.flush()
         end = time.monotonic() + 30 + n / 10
