@@ -340,6 +340,9 @@ class Densifier:
         if self._worker is not None and self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(timeout=30.0)
         self._worker = None
+        if self.fused is not None:
+            self.fused.release()
+            self.fused = None
         if self.processor is not None:
             self.processor = None
             self.channels = []

@@ -87,6 +87,12 @@ class FusedGrid:
             destroy_publisher(self.pub)
             self.pub = None
 
+    def release(self) -> None:
+        """Stop listening to /tf_static (the model is unloaded; a new load makes a new fused grid)."""
+        if self.listener is not None:
+            self.listener.destroy()
+            self.listener = None
+
     def offer(self, channel: "RadarChannel", grid: OccupancyGridArray, header: Header) -> None:
         """A radar's newest grid (worker thread); the next tick places it."""
         with self._lock:

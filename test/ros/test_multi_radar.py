@@ -272,3 +272,38 @@ def test_three_radars_from_tf_static_missing_and_changing_transforms_and_bad_rad
         for tf in tfs:
             tf.stop()
         assert code == 0, node.log()[-3000:]
+
+
+def test_a_managed_node_runs_a_radar_list_through_its_transitions(rclpy_context, tiny_model_dir):
+    """configure -> activate -> deactivate -> cleanup -> configure: every radar's topics come and go, nothing leaks."""
+    from rclpy.parameter import Parameter
+
+    from radarsfd_ros.densify_lifecycle_node import DensifyLifecycleNode
+
+    node = DensifyLifecycleNode(parameter_overrides=[
+        Parameter("model_dir", value=str(tiny_model_dir)), Parameter("torch_threads", value=1),
+        Parameter("radars", value=["a", "b"]), Parameter("a.frame_id", value="a_radar"),
+        Parameter("a.pose", value=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]), Parameter("b.frame_id", value="b_radar"),
+        Parameter("b.pose", value=[0.0, 0.2, 0.1, 0.0, 0.0, 1.0])], namespace="/managed_radars")
+
+    def published() -> set[str]:
+        return {t for t, _ in node.get_publisher_names_and_types_by_node(node.get_name(), node.get_namespace())}
+
+    def inputs() -> set[str]:
+        return {t for t, _ in node.get_subscriber_names_and_types_by_node(node.get_name(), node.get_namespace())}
+
+    outputs = {f"/managed_radars/{r}/radarsfd/{k}" for r in "ab" for k in ("points", "scan", "occupancy", "bev")}
+    try:
+        for _ in range(2):
+            assert node.trigger_configure().name == "SUCCESS"
+            assert [c.label for c in node.densifier.channels] == ["a", "b"] and node.densifier.fused is not None
+            assert outputs | {"/managed_radars/radarsfd/fused_occupancy"} <= published()
+            assert node.trigger_activate().name == "SUCCESS"
+            assert {"/managed_radars/a/radar/adc", "/managed_radars/b/radar/heatmap"} <= inputs()
+            assert node.trigger_deactivate().name == "SUCCESS"
+            assert not any("/radar/" in t for t in inputs())
+            assert node.trigger_cleanup().name == "SUCCESS"
+            assert node.densifier.fused is None and not node.densifier.channels
+            assert not published() & outputs
+    finally:
+        node.destroy_node()
