@@ -82,7 +82,7 @@ from typing import NamedTuple
 import numpy as np
 
 from radarsfd_core.errors import BevFormatError, ConfigError, RadarSFDError
-from radarsfd_core.radar.geometry import OccupancyGridArray
+from radarsfd_core.radar.geometry import OccupancyGridArray, grouped_max
 
 __all__ = ["DEFAULT_HIT", "DEFAULT_MISS", "DEFAULT_P_MAX", "MAX_CELLS", "MAX_TILT_DEG", "FusedGridSpec",
            "OccupancyFusion", "UnknownSourceError"]
@@ -347,21 +347,7 @@ def _build_table(fused: _Geometry, transform: np.ndarray, src: _Geometry, key: t
 
 def _cell_values(grid: np.ndarray, table: _Table) -> np.ndarray:
     """int8 per fused cell of ``table.cells``: the largest of its source cells (-1 where all are unknown)."""
-    gathered = grid[table.members]
-    out = np.empty(len(table.cells), dtype=np.int8)
-    start = pos = 0
-    for k, n in table.group_shapes:
-        rows, dst = gathered[start:start + k * n].reshape(k, n), out[pos:pos + n]
-        if k == 1:
-            dst[...] = rows[0]
-        elif k <= 8:  # a chain of row maxima: faster than .max(axis=0) on few rows
-            np.maximum(rows[0], rows[1], out=dst)
-            for j in range(2, k):
-                np.maximum(dst, rows[j], out=dst)
-        else:
-            np.max(rows, axis=0, out=dst)
-        start, pos = start + k * n, pos + n
-    return out
+    return grouped_max(grid, table.members, table.group_shapes, len(table.cells))
 
 
 class OccupancyFusion:

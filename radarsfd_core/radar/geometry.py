@@ -39,6 +39,7 @@ __all__ = [
     "cartesian_image_to_points",
     "check_polar_image",
     "mask_uint8",
+    "grouped_max",
     "occupancy_cell_max",
     "occupancy_cell_max_positive",
     "occupancy_from_polar",
@@ -311,10 +312,21 @@ def occupancy_cell_max(values_flat: np.ndarray, lookup: OccupancyLookup) -> np.n
     flat = values_flat.reshape(-1)
     if flat.size != lookup.n_pixels:
         raise BevFormatError(f"occupancy: expected a polar image of {lookup.n_pixels} pixels, got {flat.size}")
-    gathered = flat[lookup.members]  # one gather for every group (fancy indexing: faster than take here)
-    out = np.empty(len(lookup.cells), dtype=flat.dtype)
+    return grouped_max(flat, lookup.members, lookup.group_shapes, len(lookup.cells))
+
+
+def grouped_max(values_flat: np.ndarray, members: np.ndarray, group_shapes: tuple[tuple[int, int], ...],
+                n_cells: int) -> np.ndarray:
+    """Per cell, the largest of ``values_flat`` at its members: the grouped tables of :class:`OccupancyLookup`.
+
+    ``members`` holds every group's ``(k, n_g)`` block of indices raveled, groups in cell order
+    (``group_shapes``); one gather, then a column-wise maximum per group. Shared by the polar ->
+    grid lookup and the grid -> fused grid tables of :mod:`radarsfd_core.radar.fusion`.
+    """
+    gathered = values_flat[members]  # one gather for every group (fancy indexing: faster than take here)
+    out = np.empty(n_cells, dtype=values_flat.dtype)
     start = pos = 0
-    for k, n in lookup.group_shapes:
+    for k, n in group_shapes:
         rows, dst = gathered[start:start + k * n].reshape(k, n), out[pos:pos + n]
         if k == 1:
             dst[...] = rows[0]
