@@ -197,15 +197,19 @@ def run_node(n_radars: int, rate: float, seconds: float, phase: str, threads: in
         log.close()
 
 
-def bench_node(rate: float, seconds: float, threads: int) -> dict:
+DEFAULT_SETUPS = "1:same,2:same,4:same,2:spread,4:spread"
+
+
+def bench_node(rate: float, seconds: float, threads: int, setups: str = DEFAULT_SETUPS) -> dict:
     import rclpy
 
     rclpy.init()
     rows = []
     try:
         with tempfile.TemporaryDirectory(prefix="multi_radar_") as tmp:
-            for n, phase in ((1, "same"), (2, "same"), (4, "same"), (2, "spread"), (4, "spread")):
-                rows.append(run_node(n, rate, seconds, phase, threads, Path(tmp)))
+            for setup in setups.split(","):
+                n, phase = setup.split(":")
+                rows.append(run_node(int(n), rate, seconds, phase, threads, Path(tmp)))
                 print(json.dumps(rows[-1]))
     finally:
         rclpy.try_shutdown()
@@ -220,7 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     n = sub.add_parser("node", help="the node's CPU share with 1, 2, 4 radars")
     n.add_argument("--rate", type=float, default=20.0)
     n.add_argument("--seconds", type=float, default=30.0)
-    n.add_argument("--threads", type=int, default=1, help="the node's torch_threads (ONNX Runtime intra-op)")
+    n.add_argument("--threads", type=int, default=1, help="the node's torch_threads (ONNX Runtime intra-op; 0 = "
+                   "its default, one per core)")
+    n.add_argument("--setups", default=DEFAULT_SETUPS, help="radars:phase list (phase same or spread)")
     for q in (m, n):
         q.add_argument("--out", type=Path, default=REPO / "docs" / "results" / "multi_radar.json")
     pub = sub.add_parser("publish", help=argparse.SUPPRESS)
@@ -231,9 +237,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.command == "publish":
         return publish(args.radars, args.rate, args.seconds, args.phase)
-    result = bench_model(args.repeats) if args.command == "model" else bench_node(args.rate, args.seconds, args.threads)
+    if args.command == "model":
+        result, key = bench_model(args.repeats), "model"
+    else:
+        result = bench_node(args.rate, args.seconds, args.threads, args.setups)
+        key = f"node_threads_{args.threads}"
     out = json.loads(args.out.read_text()) if args.out.exists() else {}
-    out[args.command] = dict(result, machine=machine(), command=f"benchmarks/multi_radar.py {' '.join(argv or sys.argv[1:])}")
+    if "node" in out:  # the first layout's name of the torch_threads 1 run
+        out["node_threads_1"] = out.pop("node")
+    out[key] = dict(result, machine=machine(), command=f"benchmarks/multi_radar.py {' '.join(argv or sys.argv[1:])}")
     args.out.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {args.out}")
     return 0
