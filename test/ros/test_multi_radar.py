@@ -114,6 +114,14 @@ class Radars:
         probe.subscribe(OccupancyGrid, "/radarsfd/fused_occupancy", OCCUPANCY_QOS)
         probe.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
 
+    def inputs_reliable(self) -> bool:
+        """Whether each radar's status says its adc input follows our reliable publisher (no re-match to come)."""
+        s = statuses(self.probe, 0.0)
+        values = [{kv.key: kv.value for kv in s[key].values} for key in
+                  (f"densify_node: {n} densification" for n in self.names) if key in s]
+        return len(values) == len(self.names) and all(
+            f"/{n}/radar/adc: reliable" in v.get("input_qos", "") for n, v in zip(self.names, values))
+
     def stamp(self, i: int, name: str) -> Header:
         header = Header(frame_id=f"{name}_radar")
         header.stamp.sec, header.stamp.nanosec = 900 + i, 1000 * (1 + self.names.index(name))  # each radar its own
@@ -155,12 +163,13 @@ def test_two_radars_own_outputs_and_the_wall_in_the_same_fused_cells(probe, tmp_
     names = ["front_left", "front_right"]
     cubes = simulated_cubes(names, 3)
     config = write_params(tmp_path / "radars.yaml", {n: radar_section(n) for n in names},
-                          torch_threads=1, fused_resolution_m=RESOLUTION, fused_size_m=14.0, batch_window_s=0.05)
+                          torch_threads=1, fused_resolution_m=RESOLUTION, fused_size_m=14.0, batch_window_s=0.2)
     node = NodeProcess(node_argv("--params-file", str(config)), tmp_path / "node.log")
     try:
         radars = Radars(probe, names)
         probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in radars.pubs.values()),
                          NODE_START_TIMEOUT_S * 2, "the node's radar inputs", node)
+        probe.spin_until(lambda: radars.inputs_reliable(), 20, "reliable inputs (input_reliability auto)", node)
         for i in range(3):
             radars.send(cubes, i, names, node)
 
@@ -177,7 +186,7 @@ def test_two_radars_own_outputs_and_the_wall_in_the_same_fused_cells(probe, tmp_
         probe.spin_until(lambda: wanted <= set(statuses(probe, t_sent)), 10, "every radar's /diagnostics status", node)
         s = statuses(probe, t_sent)
         fused_status = s["densify_node: fused occupancy"]
-        for n in names:  # frames sent together went through the model in one call (batch_window_s 0.05)
+        for n in names:  # frames sent together went through the model in one call (batch_window_s 0.2)
             v = {kv.key: kv.value for kv in s[f"densify_node: {n} densification"].values}
             assert int(v["frames_batched"]) >= 1 and v["frame_id"] == f"{n}_radar", v
 
