@@ -23,7 +23,7 @@ Outputs::
     DIR/real_sample/all_frames/   metrics.json  per_frame.csv  cdf.png   every sample frame, 3 methods
     DIR/real_sample/frames.png    picture grid: radar input, CFAR, RadarHD, RadarSFD, lidar
     DIR/simulated/input_bag/      simulated raw ADC + lidar (rosbag2, mcap)
-    DIR/simulated/output_bag/     /radarsfd/points, /radarsfd/occupancy, /radarsfd/bev
+    DIR/simulated/output_bag/     /radarsfd/points, /radarsfd/occupancy, /radarsfd/scan, /radarsfd/bev
 """
 
 from __future__ import annotations
