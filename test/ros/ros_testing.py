@@ -195,6 +195,19 @@ def read_cloud(msg) -> dict[str, np.ndarray]:
     return {name: np.asarray(col) for name, col in zip(names, cols)}
 
 
+def echo_static_transform(env: dict[str, str], child: str, timeout: float = 90.0) -> dict:
+    """The /tf_static transform whose child is ``child``, read with the real ``ros2 topic echo`` (latched QoS)."""
+    import yaml
+
+    echo = subprocess.run(["ros2", "topic", "echo", "--once", "--qos-durability", "transient_local",
+                           "--qos-reliability", "reliable",
+                           "--filter", f"any(t.child_frame_id == {child!r} for t in m.transforms)",
+                           "/tf_static", "tf2_msgs/msg/TFMessage"],
+                          env=env, capture_output=True, text=True, timeout=timeout)
+    assert echo.returncode == 0, echo.stdout + echo.stderr
+    return next(t for t in yaml.safe_load(echo.stdout.split("---")[0])["transforms"] if t["child_frame_id"] == child)
+
+
 # -- the ros2 CLI's daemon ----------------------------------------------------------------------
 def ros2_daemon_pids(domain_id: str) -> list[int]:
     """Pids of the ``ros2`` daemons serving ``domain_id``: ros2cli starts each as

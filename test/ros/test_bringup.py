@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import ast
 import os
-import subprocess
 import time
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from std_msgs.msg import Header
 
 from radarsfd_ros.conversions import image_from_bev
 from radarsfd_ros.densify_node import POINTS_QOS
-from ros_testing import GRAPH_TIMEOUT_S, NODE_START_TIMEOUT_S, REPO, NodeProcess, Probe, stamp_key
+from ros_testing import GRAPH_TIMEOUT_S, NODE_START_TIMEOUT_S, REPO, NodeProcess, Probe, echo_static_transform, stamp_key
 
 RVIZ = REPO / "rviz" / "radarsfd.rviz"
 LAUNCH = REPO / "launch" / "bringup.launch.py"
@@ -119,13 +118,7 @@ def test_bringup_answers_under_namespace_and_remap_with_tf_profile_and_bag(bring
 
     # /tf_static has two latched publishers here, the launch's transform and the played bag's own
     # (base_link -> radar): take the launch's
-    echo = subprocess.run(["ros2", "topic", "echo", "--once", "--qos-durability", "transient_local",
-                           "--qos-reliability", "reliable",
-                           "--filter", f"any(t.child_frame_id == {CHILD!r} for t in m.transforms)",
-                           "/tf_static", "tf2_msgs/msg/TFMessage"],
-                          env=env, capture_output=True, text=True, timeout=60)
-    assert echo.returncode == 0, echo.stdout + echo.stderr
-    tf = yaml.safe_load(echo.stdout.split("---")[0])["transforms"][0]
+    tf = echo_static_transform(env, CHILD, timeout=60)
     assert (tf["header"]["frame_id"], tf["child_frame_id"]) == (PARENT, CHILD)
     assert tf["transform"]["translation"]["z"] == pytest.approx(0.25)
     assert tf["transform"]["rotation"]["z"] == pytest.approx(np.sin(1.5708 / 2), abs=1e-6)

@@ -23,7 +23,7 @@ import yaml
 
 from radarsfd_ros.radar_list import load_radar_list, parse_radar_list
 from radarsfd_ros.rviz_config import build_rviz_config, display_topics, load_template, write_rviz_config
-from ros_testing import GRAPH_TIMEOUT_S, NODE_START_TIMEOUT_S, REPO, NodeProcess, Probe
+from ros_testing import GRAPH_TIMEOUT_S, NODE_START_TIMEOUT_S, REPO, NodeProcess, Probe, echo_static_transform
 
 from test_bringup import DISPLAY_TYPES, launch_env
 
@@ -144,21 +144,10 @@ def bringup(rclpy_context, ros2_env, colcon_install, tiny_model_dir, tmp_path_fa
         launch.stop()
 
 
-def static_transform(env: dict, child: str) -> dict:
-    """The /tf_static transform whose child is ``child`` (`ros2 topic echo`, latched QoS)."""
-    echo = subprocess.run(["ros2", "topic", "echo", "--once", "--qos-durability", "transient_local",
-                           "--qos-reliability", "reliable",
-                           "--filter", f"any(t.child_frame_id == {child!r} for t in m.transforms)",
-                           "/tf_static", "tf2_msgs/msg/TFMessage"],
-                          env=env, capture_output=True, text=True, timeout=90)
-    assert echo.returncode == 0, echo.stdout + echo.stderr
-    return next(t for t in yaml.safe_load(echo.stdout.split("---")[0])["transforms"] if t["child_frame_id"] == child)
-
-
 def test_tf_static_carries_every_radar_pose(bringup):
     launch, _, env, _ = bringup
     for child, (x, y, z, roll, pitch, yaw) in (("front_radar", FRONT_POSE), ("left_radar", LEFT_POSE)):
-        tf = static_transform(env, child)
+        tf = echo_static_transform(env, child)
         assert (tf["header"]["frame_id"], tf["child_frame_id"]) == (FUSED, child)
         t, q = tf["transform"]["translation"], tf["transform"]["rotation"]
         assert (t["x"], t["y"], t["z"]) == pytest.approx((x, y, z))
