@@ -10,11 +10,13 @@ driver, so ``input_reliability`` (default ``auto``) follows the publishers:
     Subscribe with the reliability the discovered publishers offer, the rule rosbag2 applies when
     it records (``Rosbag2QoS::adapt_request_to_offers``): reliable when *every* publisher offers
     reliable, else best effort, which is the one choice that matches them all. The publishers
-    are looked up again every ``recheck_period_s`` (steady clock, one graph query, no DDS
-    traffic); when the choice changes, the subscription is made again with the same callback and
-    one info line says what changed and why. Before any publisher is discovered it subscribes
-    best effort: that matches whatever driver comes first, and the first re-check after a
-    reliable driver appears makes the link reliable. With no publisher left it keeps what it has.
+    are looked up again as soon as one matches or leaves (the subscription's matched event) and
+    every ``recheck_period_s`` (steady clock, one graph query, no DDS traffic; this also sees a
+    publisher that appears without matching); when the choice changes, the subscription is made
+    again with the same callback and one info line says what changed and why. Before any
+    publisher is discovered it subscribes best effort: that matches whatever driver comes first,
+    and the look its match triggers makes a reliable driver's link reliable within milliseconds,
+    before its first frames. With no publisher left it keeps what it has.
 ``reliable`` / ``best_effort``
     Fixed (a reliable input does not match a best-effort driver).
 
@@ -40,6 +42,7 @@ from typing import Any, Callable
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from radarsfd_core.errors import ConfigError
@@ -112,6 +115,7 @@ class InputSubscription:
             qos = self._apply_overrides(qos)
         self._qos = qos
         self._census = (0, 0)  # (reliable publishers, publishers) at the last look
+        self._soon = None  # the one-shot re-check timer a match event starts
         if self.pinned_by:
             first = qos.reliability
         elif self.mode == "auto":
@@ -163,8 +167,27 @@ class InputSubscription:
     def _subscribe(self, reliability: ReliabilityPolicy) -> Any:
         qos = copy.copy(self._qos)
         qos.reliability = reliability
+        events = SubscriptionEventCallbacks(matched=self._on_matched) if self.mode == "auto" and not self.pinned_by \
+            else None
         return self.node.create_subscription(self._msg_type, self._topic, self._callback, qos,
-                                             callback_group=self._callback_group)
+                                             callback_group=self._callback_group, event_callbacks=events)
+
+    def _on_matched(self, _status: Any) -> None:
+        """A publisher matched or left: look again now, not at the next period, so a reliable driver's
+        first frames already travel reliable. The re-check runs from a one-shot timer, outside the
+        event callback of the subscription it may replace."""
+        with self._lock:
+            if self._subscription is None or self._soon is not None:
+                return
+            self._soon = self.node.create_timer(0.0, self._recheck_soon, callback_group=self._callback_group,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _recheck_soon(self) -> None:
+        with self._lock:
+            if self._soon is not None:
+                self.node.destroy_timer(self._soon)
+                self._soon = None
+        self.recheck()
 
     def _look(self) -> tuple[int, int]:
         """(publishers offering reliable, publishers) on the topic, from the node's graph cache."""
@@ -239,9 +262,10 @@ class InputSubscription:
     def destroy(self) -> None:
         """Destroy the subscription and the re-check timer (idempotent)."""
         with self._lock:
-            if self._timer is not None:
-                self.node.destroy_timer(self._timer)
-                self._timer = None
+            for timer in (self._timer, self._soon):
+                if timer is not None:
+                    self.node.destroy_timer(timer)
+            self._timer = self._soon = None
             if self._subscription is not None:
                 self.node.destroy_subscription(self._subscription)
                 self._subscription = None

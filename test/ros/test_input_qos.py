@@ -116,6 +116,20 @@ def test_auto_picks_the_reliability_the_publisher_offers(graph):
     b.destroy()
 
 
+def test_a_match_makes_auto_look_again_at_once(graph):
+    """The periodic re-check is an hour away: only the match of the reliable publisher can make the link reliable."""
+    topic = "/qos/matched_event"
+    got: list[str] = []
+    sub = InputSubscription(graph.sub, String, topic, lambda m: got.append(m.data), recheck_period_s=3600.0)
+    assert sub.reliability == "best_effort"
+    reliable = graph.publisher(topic, "reliable")
+    graph.spin_until(lambda: sub.reliability == "reliable", 10, "reliable on the publisher's match event")
+    graph.spin_until(lambda: sub.publisher_count == 1, 10, "the reliable publisher matched again")
+    delivered(graph, reliable, got, "reliable from its match on")
+    sub.destroy()
+    sub.destroy()  # idempotent, the one-shot timer included
+
+
 def test_auto_follows_publishers_as_they_come_and_go(graph, capfd):
     topic = "/qos/coming_and_going"
     got: list[str] = []
