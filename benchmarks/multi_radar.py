@@ -167,12 +167,9 @@ def run_node(n_radars: int, rate: float, seconds: float, phase: str, threads: in
                                stdout=subprocess.PIPE, text=True)
         json.loads(pub.stdout.readline())  # sending starts
         c0, w0 = cpu_seconds(node.pid), time.monotonic()
-        lines = []
-        while pub.poll() is None:
+        while pub.poll() is None and time.monotonic() - w0 <= seconds:  # the node's diagnostics keep coming
             rclpy.spin_once(probe, timeout_sec=0.1)
-            if not lines and (time.monotonic() - w0) > seconds:
-                break
-        line = pub.stdout.readline()
+        line = pub.stdout.readline()  # sending ends
         c1, w1 = cpu_seconds(node.pid), time.monotonic()
         sent = json.loads(line)
         pub.wait(30)

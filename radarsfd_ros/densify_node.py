@@ -479,7 +479,7 @@ class Densifier:
             except Exception as exc:  # never let a batch end the worker; each radar's /diagnostics says ERROR
                 results = [exc] * len(batch)
             for (channel, frame), result in zip(batch, results):
-                topic = channel.input_topics[0 if frame.kind == "adc" else 1]
+                topic = channel.input_topic(frame.kind)
                 if isinstance(result, ValueError):  # a frame the core refuses (RadarSFDError derive from it)
                     channel.reject(topic, result)
                     continue
@@ -519,7 +519,7 @@ class Densifier:
             out.append(("error", f"{node}: {u.spec.name} densification", u.spec.name,
                         f"not started: {u.reason}", {"radar": u.spec.name}))
         if self.fused is not None:
-            out.append(self.fused.status(now))
+            out.append(self.fused.status())
         return out
 
     def publish_diagnostics(self) -> None:

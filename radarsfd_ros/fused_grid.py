@@ -63,13 +63,17 @@ class FusedGrid:
         self.period_s = 1.0 / rate if rate > 0 else max(c.radar_config.frame_period_s for c in self.channels)
         self._lock = threading.Lock()
         self._latest: dict[str, _Latest] = {}
-        self._missing: dict[str, str] = {}  # radar -> why it has no transform now
+        #: what the grid lacked at the last tick, one line per radar left out (before the first: every radar)
+        self._lacking = [f"{c.label}: no frame yet" for c in self.channels]
         self._changes: list[str] = []  # transform changes not yet reported in a status
         self._transforms: dict[str, np.ndarray] = {}  # the transform each radar was last placed with
         self.published = 0
         self._last_contributors: list[str] = []
+        #: T_fused_radar of the radars with a pose parameter (fixed: computed once)
+        self._fixed = {c.label: transform_from_xyz_rpy(c.spec.pose[:3], c.spec.pose[3:])
+                       for c in self.channels if c.spec.pose is not None}
         self.listener: StaticTransformListener | None = None
-        if any(c.spec.pose is None for c in self.channels):
+        if len(self._fixed) < len(self.channels):
             self.listener = StaticTransformListener(self.node)
         self.pub = None
         self.timer = None
@@ -99,29 +103,21 @@ class FusedGrid:
             self._latest[channel.label] = _Latest(grid, header, time.monotonic())
 
     # ------------------------------------------------------------------ fusing
-    def _transform(self, channel: "RadarChannel", frame_id: str) -> np.ndarray | None:
-        """``T_fused_radar``, or None with the reason kept for the diagnostics."""
+    def _transform(self, channel: "RadarChannel", frame_id: str) -> tuple[np.ndarray | None, str]:
+        """``(T_fused_radar, "")``, or ``(None, why not)``."""
         name = channel.label
-        if channel.spec.pose is not None:
-            pose = channel.spec.pose
-            return transform_from_xyz_rpy(pose[:3], pose[3:])
+        if name in self._fixed:
+            return self._fixed[name], ""
         if not self.listener.available:
-            self._missing[name] = f"{name}: {self.listener.reason}"
-            return None
+            return None, f"{name}: {self.listener.reason}"
         try:
-            return self.listener.lookup(self.frame, frame_id)
+            return self.listener.lookup(self.frame, frame_id), ""
         except TransformLookupError as exc:
-            self._missing[name] = (f"{name}: no transform {self.frame} <- {frame_id} on /tf_static ({exc}); publish "
-                                   f"it (static_transform_publisher) or give {name}.pose")
-            return None
+            return None, (f"{name}: no transform {self.frame} <- {frame_id} on /tf_static ({exc}); publish "
+                          f"it (static_transform_publisher) or give {name}.pose")
 
-    def _place(self, channel: "RadarChannel", latest: _Latest) -> bool:
-        """Give the fusion this radar's transform and grid; False (and the reason) when it has no transform."""
-        name = channel.label
-        transform = self._transform(channel, latest.header.frame_id)
-        if transform is None:
-            return False
-        self._missing.pop(name, None)
+    def _place(self, name: str, latest: _Latest, transform: np.ndarray) -> None:
+        """Give the fusion this radar's transform (warning when it changed while running) and grid."""
         previous = self._transforms.get(name)
         if self.fusion.set_transform(name, transform) and previous is not None:
             text = (f"transform {self.frame} <- {latest.header.frame_id} of radar {name} changed while running: "
@@ -130,28 +126,38 @@ class FusedGrid:
             self._changes.append(text)
         self._transforms[name] = transform
         self.fusion.update(name, latest.grid)
-        return True
 
     def publish(self) -> None:
-        """One tick: place every fresh radar grid, fuse, publish (nothing until a radar contributes)."""
+        """One tick: place every fresh radar grid, fuse, publish (nothing until a radar contributes).
+
+        The one place that decides which radars are in the grid; :meth:`status` reports its reasons.
+        """
         if self.pub is None:
             return
         now = time.monotonic()
         with self._lock:
             latest = dict(self._latest)
-        contributors, newest = [], None
+        contributors, lacking, newest = [], [], None
         for channel in self.channels:
-            entry = latest.get(channel.label)
-            fresh = entry is not None and now - entry.received <= channel.health.input_timeout_s
-            if not fresh or not self._place(channel, entry):
-                if channel.label in self._transforms:  # known to the fusion: its old grid leaves the map
-                    self.fusion.forget(channel.label)
+            name = channel.label
+            entry = latest.get(name)
+            if entry is None:
+                why = f"{name}: no frame yet"
+            elif now - entry.received > channel.health.input_timeout_s:
+                why = f"{name}: no frame for {now - entry.received:.1f} s"
+            else:
+                transform, why = self._transform(channel, entry.header.frame_id)
+            if why:
+                lacking.append(why)
+                if name in self._transforms:  # known to the fusion: its old grid leaves the map
+                    self.fusion.forget(name)
                 continue
-            contributors.append(channel.label)
+            self._place(name, entry, transform)
+            contributors.append(name)
             stamp = entry.header.stamp
             if newest is None or (stamp.sec, stamp.nanosec) > (newest.sec, newest.nanosec):
                 newest = stamp
-        self._last_contributors = contributors
+        self._last_contributors, self._lacking = contributors, lacking
         if not contributors:
             return
         msg = occupancy_grid_from_array(self.fusion.fused(), Header(stamp=newest, frame_id=self.frame))
@@ -159,20 +165,9 @@ class FusedGrid:
         self.published += 1
 
     # ------------------------------------------------------------------ diagnostics
-    def status(self, now: float) -> tuple[str, str, str, str, dict[str, Any]]:
-        """The fused grid's /diagnostics status: what it holds and what it lacks."""
+    def status(self) -> tuple[str, str, str, str, dict[str, Any]]:
+        """The fused grid's /diagnostics status: what it held and lacked at the last tick, and transform changes."""
         names = [c.label for c in self.channels]
-        lacking = []
-        with self._lock:
-            latest = dict(self._latest)
-        for channel in self.channels:
-            entry = latest.get(channel.label)
-            if entry is None:
-                lacking.append(f"{channel.label}: no frame yet")
-            elif now - entry.received > channel.health.input_timeout_s:
-                lacking.append(f"{channel.label}: no frame for {now - entry.received:.1f} s")
-            elif channel.label in self._missing:
-                lacking.append(self._missing[channel.label])
         changes, self._changes = self._changes, []
         values: dict[str, Any] = {
             "frame_id": self.frame, "radars": ", ".join(names),
@@ -180,7 +175,7 @@ class FusedGrid:
             "period_s": self.period_s, "resolution_m": self.fusion.spec.resolution_m,
         }
         values.update({f"cells_covered.{k}": v for k, v in self.fusion.coverage().items()})
-        problems = lacking + changes
+        problems = self._lacking + changes
         level = "warn" if problems else "ok"
         message = "; ".join(problems) if problems else f"fusing {', '.join(self._last_contributors)} in {self.frame}"
         return level, f"{self.node.get_name()}: fused occupancy", self.frame, message, values

@@ -94,7 +94,7 @@ class RadarChannel:
         self.last_timings: dict[str, float] = {}
         #: radars' frames that went through the model with this one's, of its recent frames
         self.batch_sizes: deque[int] = deque(maxlen=BATCH_WINDOW_FRAMES)
-        self.last_frame_id = ""  # frame of the latest output (the fused grid looks its transform up)
+        self.last_frame_id = ""  # frame of the latest output, for the diagnostics
         self._last_logged: dict[str, float] = {}
 
     # ------------------------------------------------------------------ names
@@ -112,6 +112,10 @@ class RadarChannel:
     @property
     def input_topics(self) -> tuple[str, str]:
         return self.spec.adc_topic, self.spec.heatmap_topic
+
+    def input_topic(self, kind: str) -> str:
+        """The input a frame of ``kind`` (``adc`` or ``bev``, :class:`PendingFrame`) came on, for messages."""
+        return self.spec.adc_topic if kind == "adc" else self.spec.heatmap_topic
 
     def _say(self, text: str) -> str:
         return f"{self.label}: {text}" if self.label else text
@@ -163,7 +167,6 @@ class RadarChannel:
         # throttled per topic and problem (the message without its numbers), so each kind shows up
         self.log_throttled(f"{topic}/{re.sub(r'[-+.0-9e]+', '#', str(exc))[:80]}", text)
 
-
     def log_throttled(self, key: str, text: str) -> None:
         now = time.monotonic()
         if len(self._last_logged) > _MAX_THROTTLE_KEYS:  # keys hold sender-chosen text: keep the dict bounded
@@ -173,13 +176,14 @@ class RadarChannel:
             self.node.get_logger().error(text)
 
     def submit(self, kind: str, data: np.ndarray, header: Header, received: float) -> None:
-        """Leave a validated frame for the worker (latest frame wins: a waiting one counts as dropped)."""
+        """Leave a validated frame (``kind`` ``adc`` or ``bev``) for the worker (latest frame wins: a waiting
+        one counts as dropped)."""
         try:  # the stamp policy: an output is never stamped 0
             header = stamped_header(self.node, header, str(self.node.get_parameter("stamp_source").value))
         except ConfigError as exc:
-            self.reject(self.input_topics[0] if kind == "adc" else self.input_topics[1], exc)
+            self.reject(self.input_topic(kind), exc)
             return
-        self.densifier.offer(self, PendingFrame("bev" if kind == "heatmap" else kind, data, header, received))
+        self.densifier.offer(self, PendingFrame(kind, data, header, received))
 
     def _on_adc(self, msg: Image) -> None:
         received = time.monotonic()
@@ -199,7 +203,7 @@ class RadarChannel:
         except ValueError as exc:
             self.reject(self.input_topics[1], exc)
             return
-        self.submit("heatmap", bev, msg.header, received)
+        self.submit("bev", bev, msg.header, received)
 
     # ------------------------------------------------------------------ output
     def publish(self, result: FrameResult, frame: PendingFrame, publish_bev: bool, publish_scan: bool) -> Header | None:
